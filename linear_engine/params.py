@@ -1,0 +1,221 @@
+"""Engine parameters: a frozen, validated set of SI values.
+
+A parameter set is data. The presets are TOML files in ``presets/``; a user
+file sets any subset of the keys over a base preset.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+from importlib import resources
+from pathlib import Path
+from typing import Any, Mapping
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover - exercised on Python 3.10 only
+    import tomli as tomllib
+
+__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET"]
+
+DEFAULT_PRESET = "paper-eq3"
+
+
+class ParameterError(ValueError):
+    """A parameter value, key, file or preset that breaks a rule.
+
+    Attributes
+    ----------
+    key : str
+        The offending key (or ``"preset"``, ``"file"``).
+    value : object
+        The offending value.
+    rule : str
+        The rule it breaks, in words.
+    """
+
+    def __init__(self, key: str, value: Any, rule: str):
+        self.key, self.value, self.rule = key, value, rule
+        super().__init__(f"{key} = {value!r}: {rule}")
+
+
+@dataclasses.dataclass(frozen=True)
+class EngineParams:
+    """Parameters of one left-to-right stroke (design.md section 2), SI units.
+
+    Attributes
+    ----------
+    b_l : float
+        Left (combustion) cylinder bore, m. ``> 0``.
+    p_l : float
+        Left cylinder pressure when the piston stands at ``p_l_at``, Pa. ``> 0``.
+    p_r : float
+        Kickback cylinder pressure when the piston stands at ``p_r_at``, Pa. ``> 0``.
+    q_in : float
+        Heat added at constant volume at ``x = -x_s`` per cycle, J. ``>= 0``.
+    x_s : float
+        Target half-stroke: the turning point sought, m. ``> 0``.
+    n : float
+        Polytropic (adiabatic) exponent, dimensionless. ``> 1``.
+    x_m : float
+        Maximum theoretical half-stroke (heads at ``-x_m`` and ``+x_m``), m. ``> x_s``.
+    m_s : float
+        Translator (moving) mass, kg. ``> 0``.
+    x0 : float
+        Start position (piston at rest), m. ``-x_m < x0 < x_s``.
+    p_l_at : float
+        Position at which the left pressure equals ``p_l``, m. ``|p_l_at| < x_m``.
+    p_r_at : float
+        Position at which the kickback pressure equals ``p_r``, m. ``|p_r_at| < x_m``.
+    f_f : float
+        Constant friction force, N. ``>= 0``.
+    c_e : float
+        Generator load coefficient (force ``c_e * v``), N s/m. ``>= 0``.
+    lam_min, lam_max : float
+        Bounds of the bore scale ``lam = b_r / b_l`` (the paper's Eq. 4),
+        dimensionless. ``0 < lam_min < lam_max``.
+    """
+
+    b_l: float
+    p_l: float
+    p_r: float
+    q_in: float
+    x_s: float
+    n: float
+    x_m: float
+    m_s: float
+    x0: float
+    p_l_at: float
+    p_r_at: float
+    f_f: float
+    c_e: float
+    lam_min: float
+    lam_max: float
+
+    def __post_init__(self) -> None:
+        for f in dataclasses.fields(self):
+            value = getattr(self, f.name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ParameterError(f.name, value, "must be a number")
+            if not math.isfinite(value):
+                raise ParameterError(f.name, value, "must be a finite number")
+            object.__setattr__(self, f.name, float(value))
+        for key, rule, ok in self._rules():
+            if not ok:
+                raise ParameterError(key, getattr(self, key), rule)
+
+    def _rules(self):
+        """(key, rule, holds) for every rule; checked in this order."""
+        p = self
+        yield from ((k, "must be > 0", getattr(p, k) > 0)
+                    for k in ("b_l", "p_l", "p_r", "x_s", "m_s"))
+        yield from ((k, "must be >= 0", getattr(p, k) >= 0)
+                    for k in ("q_in", "f_f", "c_e"))
+        yield "n", "must be > 1", p.n > 1
+        yield "x_m", f"must be > x_s = {p.x_s!r}", p.x_m > p.x_s
+        yield "x0", f"must satisfy -x_m < x0 < x_s (x_m = {p.x_m!r}, x_s = {p.x_s!r})", \
+            -p.x_m < p.x0 < p.x_s
+        for k in ("p_l_at", "p_r_at"):
+            yield k, f"must satisfy -x_m < {k} < x_m (x_m = {p.x_m!r})", -p.x_m < getattr(p, k) < p.x_m
+        yield "lam_min", "must be > 0", p.lam_min > 0
+        yield "lam_max", f"must be > lam_min = {p.lam_min!r}", p.lam_max > p.lam_min
+
+    # -- construction -----------------------------------------------------
+    @classmethod
+    def keys(cls) -> tuple[str, ...]:
+        """The parameter keys, in declaration order."""
+        return tuple(f.name for f in dataclasses.fields(cls))
+
+    @classmethod
+    def from_dict(cls, values: Mapping[str, Any], base: "EngineParams | str | None" = None
+                  ) -> "EngineParams":
+        """Build from a mapping of keys to values, over ``base`` if given.
+
+        Raises
+        ------
+        ParameterError
+            On an unknown key (the message lists the valid ones), a missing key
+            when there is no base, or a value that breaks a rule.
+        """
+        _check_keys(values)
+        if isinstance(base, str):
+            base = cls.from_preset(base)
+        merged = base.to_dict() if base is not None else {}
+        merged.update(values)
+        missing = [k for k in cls.keys() if k not in merged]
+        if missing:
+            raise ParameterError(missing[0], None, "is required (no base preset given)")
+        return cls(**merged)
+
+    @classmethod
+    def from_preset(cls, name: str = DEFAULT_PRESET) -> "EngineParams":
+        """Load a preset shipped with the package (see ``PRESETS``)."""
+        if name not in PRESETS:
+            raise ParameterError("preset", name, f"must be one of {', '.join(PRESETS)}")
+        text = resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
+        return cls.from_dict(_parse_toml(text, f"preset {name}"))
+
+    @classmethod
+    def from_toml(cls, path: str | Path, base: "EngineParams | str | None" = DEFAULT_PRESET
+                  ) -> "EngineParams":
+        """Load a flat TOML file of ``key = value`` lines over ``base``.
+
+        Parameters
+        ----------
+        path : str or Path
+            The file. Every key is optional; unknown keys are an error.
+        base : EngineParams, str or None
+            The parameter set (or preset name) the file's keys override.
+        """
+        path = Path(path)
+        try:
+            text = path.read_text()
+        except OSError as exc:
+            raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
+        except UnicodeDecodeError:
+            raise ParameterError("file", str(path), "must be UTF-8 text") from None
+        return cls.from_dict(_parse_toml(text, str(path)), base=base)
+
+    def replace(self, **changes: Any) -> "EngineParams":
+        """A validated copy with ``changes`` applied."""
+        _check_keys(changes)
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, float]:
+        """The parameters as a plain ``{key: float}`` dict."""
+        return dataclasses.asdict(self)
+
+    # -- derived quantities -------------------------------------------------
+    @property
+    def area(self) -> float:
+        """Left piston area ``pi b_l^2 / 4``, m^2."""
+        return math.pi * self.b_l ** 2 / 4.0
+
+    @property
+    def lam_bound(self) -> float:
+        """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (design.md section 4)."""
+        return math.sqrt(self.p_l / self.p_r)
+
+
+def _check_keys(values: Mapping[str, Any]) -> None:
+    valid = EngineParams.keys()
+    for key in values:
+        if key not in valid:
+            raise ParameterError(str(key), values[key], f"unknown key; valid keys: {', '.join(valid)}")
+
+
+def _parse_toml(text: str, where: str) -> dict[str, Any]:
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ParameterError("file", where, f"must be valid TOML ({exc})") from None
+    for key, value in data.items():
+        if isinstance(value, dict):
+            raise ParameterError(key, value, "must be a number (parameter files are flat: no tables)")
+    return data
+
+
+PRESETS: tuple[str, ...] = tuple(sorted(
+    p.name[: -len(".toml")] for p in resources.files(__package__).joinpath("presets").iterdir()
+    if p.name.endswith(".toml")))
