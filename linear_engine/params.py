@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import sys
 from importlib import resources
 from pathlib import Path
@@ -96,7 +97,7 @@ class EngineParams:
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ParameterError(f.name, value, "must be a number")
             if not math.isfinite(value):
                 raise ParameterError(f.name, value, "must be a finite number")
@@ -153,7 +154,7 @@ class EngineParams:
         """Load a preset shipped with the package (see ``PRESETS``)."""
         if name not in PRESETS:
             raise ParameterError("preset", name, f"must be one of {', '.join(PRESETS)}")
-        text = resources.files(__package__).joinpath("presets", f"{name}.toml").read_text()
+        text = resources.files(__package__).joinpath("presets", f"{name}.toml").read_text(encoding="utf-8")
         return cls.from_dict(_parse_toml(text, f"preset {name}"))
 
     @classmethod
@@ -170,7 +171,7 @@ class EngineParams:
         """
         path = Path(path)
         try:
-            text = path.read_text()
+            text = path.read_text(encoding="utf-8")
         except OSError as exc:
             raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
         except UnicodeDecodeError:

@@ -1,0 +1,102 @@
+"""The result every solver method returns."""
+from __future__ import annotations
+
+import dataclasses
+import math
+
+
+@dataclasses.dataclass(frozen=True)
+class Iterate:
+    """One iterate of a solver.
+
+    Attributes
+    ----------
+    lam : float
+        Bore scale, dimensionless.
+    x_max : float
+        Turning point at ``lam``, m (``nan`` where the method has none).
+    step : float or None
+        The change of ``lam`` that produced the next iterate, where the method has one.
+    """
+
+    lam: float
+    x_max: float
+    step: float | None = None
+
+
+@dataclasses.dataclass(frozen=True)
+class SolveResult:
+    """What ``solve`` found and how.
+
+    Attributes
+    ----------
+    method : str
+    lam : float
+        Final bore scale, dimensionless.
+    x_max : float
+        Turning point at ``lam``, re-checked with ``simulate``, m.
+    residual : float
+        ``x_max - x_s``, m.
+    converged : bool
+        ``|residual| <= tol``, from the re-check, never from a solver's own status.
+    iterations : int
+        The method's iterations.
+    n_sim : int
+        Trajectory integrations (sensitivity runs and the re-check included).
+    time_s : float
+        Wall time, s.
+    message : str
+        What happened; on failure, the cause and what to try.
+    history : tuple of Iterate
+        One entry per iterate, first to last.
+    lam0, tol : float
+        Start (dimensionless) and tolerance on ``|x_max - x_s|`` (m).
+    t_turn : float
+        Stroke time at ``lam``, s.
+    energy_out : float
+        Electrical energy per stroke, J.
+    info : dict
+        Method-specific details (solver status, discretization error, ...).
+    """
+
+    method: str
+    lam: float
+    x_max: float
+    residual: float
+    converged: bool
+    iterations: int
+    n_sim: int
+    time_s: float
+    message: str
+    history: tuple
+    lam0: float
+    tol: float
+    t_turn: float = math.nan
+    energy_out: float = math.nan
+    info: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def power(self) -> float:
+        """Mean electrical power over the stroke, W."""
+        return self.energy_out / self.t_turn if self.t_turn > 0 else 0.0
+
+    @property
+    def frequency(self) -> float:
+        """Estimated cycle frequency ``1 / (2 t_turn)``, Hz (two strokes a cycle)."""
+        return 0.5 / self.t_turn if self.t_turn > 0 else math.nan
+
+    def to_dict(self) -> dict:
+        """JSON-ready fields (history as a list of dicts; nan as None)."""
+        d = dataclasses.asdict(self)
+        d["power"], d["frequency"] = self.power, self.frequency
+        return _clean(d)
+
+
+def _clean(obj):
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _clean(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_clean(v) for v in obj]
+    return obj

@@ -1,0 +1,103 @@
+"""``x_max(lam)`` as something solvers call: counted, cached, warm-started,
+and as a CasADi Function with its derivative for use inside CasADi graphs.
+"""
+from __future__ import annotations
+
+import casadi as ca
+
+from .params import EngineParams
+from .simulate import SimOptions, SimResult, simulate
+
+__all__ = ["XmaxEvaluator", "xmax_function"]
+
+
+class XmaxEvaluator:
+    """Evaluates strokes for one parameter set, counting every integration.
+
+    Results are cached by ``lam`` (a solver often asks for the value and the
+    derivative at the same point) and each stroke starts its horizon search
+    from the last turning time.
+
+    Attributes
+    ----------
+    n_sim : int
+        Strokes integrated so far (each with its sensitivities).
+    """
+
+    def __init__(self, p: EngineParams, options: SimOptions | None = None):
+        self.p, self.options = p, options or SimOptions()
+        self.n_sim = 0
+        self._cache: dict[float, SimResult] = {}
+        self._t_guess: float | None = None
+
+    def __call__(self, lam: float) -> SimResult:
+        lam = float(lam)
+        r = self._cache.get(lam)
+        if r is None:
+            r = simulate(self.p, lam, options=self.options, t_guess=self._t_guess)
+            self.n_sim += 1
+            if len(self._cache) > 64:
+                self._cache.clear()
+            self._cache[lam] = r
+            if r.moves:
+                self._t_guess = r.t_turn
+        return r
+
+
+class _Jacobian(ca.Callback):
+    def __init__(self, name, ev: XmaxEvaluator, opts):
+        ca.Callback.__init__(self)
+        self.ev = ev
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2            # lam, and the nominal output x_max
+
+    def get_n_out(self):
+        return 1
+
+    def eval(self, arg):
+        return [self.ev(float(arg[0])).dx_max_dlam]
+
+
+class _Xmax(ca.Callback):
+    def __init__(self, name, ev: XmaxEvaluator, opts):
+        ca.Callback.__init__(self)
+        self.ev = ev
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_name_in(self, i):
+        return "lam"
+
+    def get_name_out(self, i):
+        return "x_max"
+
+    def eval(self, arg):
+        return [self.ev(float(arg[0])).x_max]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _Jacobian(name, self.ev, opts)    # keep it alive with self
+        return self._jac
+
+
+def xmax_function(p: EngineParams, options: SimOptions | None = None,
+                  evaluator: XmaxEvaluator | None = None) -> ca.Function:
+    """``x_max(lam)`` (m) as a CasADi Function with its first derivative.
+
+    It embeds in MX graphs (``nlpsol``, ``rootfinder``); its Jacobian comes
+    from the same stroke's sensitivity equations. No second derivatives: use
+    a quasi-Newton Hessian with it. The returned object holds the evaluator
+    (``.ev``) whose ``n_sim`` counts the strokes integrated.
+    """
+    ev = evaluator or XmaxEvaluator(p, options)
+    f = _Xmax("x_max", ev, {"enable_fd": False})
+    return f
