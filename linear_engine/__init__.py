@@ -1,8 +1,20 @@
 """linear_engine: the kickback bore scale of a free-piston linear generator.
 
-The public API lives here; see design.md section 6.
-"""
-from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+The public API lives here (design.md section 6)::
 
-__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET"]
+    import linear_engine as le
+    p = le.EngineParams.from_preset("paper-eq3")
+    s = le.simulate(p, lam=1.04)
+    r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
+"""
+from . import reference
+from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+from .result import Iterate, SolveResult
+from .simulate import IntegrationError, SimOptions, SimResult, simulate
+from .solvers import METHODS, options_of, solve
+from .xmax import XmaxEvaluator, xmax_function
+
+__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
+           "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
+           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference"]
 __version__ = "0.1.0"

@@ -369,9 +369,12 @@ def t_turn(p: EngineParams, lam: float) -> float:
     and ``x = x0 + D (1 - cos theta) / 2``, ``W = d (D - d) h(d)`` with ``h``
     smooth and positive, and the integrand becomes ``sqrt(m_s / (2 h))``:
     both inverse-square-root end singularities vanish and Gauss-Legendre
-    converges spectrally. ``h`` is formed from the mean force anchored at
-    ``x0`` on the first half and at ``x_max`` on the second, so that it keeps
-    full relative accuracy at both ends.
+    (orders doubled until two agree to 1e-14) converges spectrally. ``h`` is
+    formed from the mean force anchored at ``x0`` on the first half and at
+    the exact root on the second, so that it keeps full relative accuracy at
+    both ends; for a very short stroke (``F(x0)`` barely positive) from the
+    Taylor series of ``F`` at ``x0``, which avoids the cancelling ``F(x0)``.
+    Relative accuracy about 1e-14.
 
     Parameters
     ----------
@@ -405,21 +408,22 @@ def t_turn(p: EngineParams, lam: float) -> float:
     def quad(order):
         z, w = np.polynomial.legendre.leggauss(order)
         theta = 0.5 * np.pi * (z + 1.0)
-        first = theta < 0.5 * np.pi
-        # x = x0 + D sin^2(theta/2) = x_root - D cos^2(theta/2): the first
-        # form is exact near x0, the second near the root.
-        x = np.where(first, p.x0 + D * np.sin(0.5 * theta) ** 2,
-                     xm + (delta - D * np.cos(0.5 * theta) ** 2))
-        d = x - p.x0              # distance from the start
-        s = x - xm                # offset from the float turning point
-        e = np.where(first, D - d, delta - s)   # distance to the exact root
-        # h = W / (d e): W from the x0 anchor on the first half, from the
-        # xm anchor (plus its residual r) on the second.
-        w_first = d * _mean_force(p, p.x0, np.where(first, x, p.x0), lam)
-        w_second = r + s * _mean_force(p, xm, np.where(first, xm, x), lam)
-        h = np.where(first, w_first, w_second) / (d * e)
         if short:
-            h = _short_stroke_h(p, lam, D, np.where(first, d, D - e))
+            h = _short_stroke_h(p, lam, D, D * np.sin(0.5 * theta) ** 2)
+        else:
+            first = theta < 0.5 * np.pi
+            # x = x0 + D sin^2(theta/2) = x_root - D cos^2(theta/2): the
+            # first form is exact near x0, the second near the root.
+            x = np.where(first, p.x0 + D * np.sin(0.5 * theta) ** 2,
+                         xm + (delta - D * np.cos(0.5 * theta) ** 2))
+            d = x - p.x0              # distance from the start
+            s = x - xm                # offset from the float turning point
+            e = np.where(first, D - d, delta - s)   # distance to the exact root
+            # h = W / (d e): W from the x0 anchor on the first half, from
+            # the xm anchor (plus its residual r) on the second.
+            w_first = d * _mean_force(p, p.x0, np.where(first, x, p.x0), lam)
+            w_second = r + s * _mean_force(p, xm, np.where(first, xm, x), lam)
+            h = np.where(first, w_first, w_second) / (d * e)
         return 0.5 * np.pi * float(np.sum(w * np.sqrt(p.m_s / (2.0 * h))))
 
     prev = quad(_GL_ORDERS[0])

@@ -3,10 +3,12 @@ and as a CasADi Function with its derivative for use inside CasADi graphs.
 """
 from __future__ import annotations
 
+import math
+
 import casadi as ca
 
-from .params import EngineParams
-from .simulate import SimOptions, SimResult, simulate
+from .params import EngineParams, ParameterError
+from .simulate import IntegrationError, SimOptions, SimResult, simulate
 
 __all__ = ["XmaxEvaluator", "xmax_function"]
 
@@ -22,11 +24,17 @@ class XmaxEvaluator:
     ----------
     n_sim : int
         Strokes integrated so far (each with its sensitivities).
+    log : list of SimResult
+        Those strokes, in order.
+    errors : list of Exception
+        Failures swallowed by :func:`xmax_function` (which returns nan).
     """
 
     def __init__(self, p: EngineParams, options: SimOptions | None = None):
         self.p, self.options = p, options or SimOptions()
         self.n_sim = 0
+        self.log: list[SimResult] = []
+        self.errors: list[Exception] = []
         self._cache: dict[float, SimResult] = {}
         self._t_guess: float | None = None
 
@@ -35,7 +43,8 @@ class XmaxEvaluator:
         r = self._cache.get(lam)
         if r is None:
             r = simulate(self.p, lam, options=self.options, t_guess=self._t_guess)
-            self.n_sim += 1
+            self.n_sim += int(r.n_integrations > 0)    # the flat branch integrates nothing
+            self.log.append(r)
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[lam] = r
@@ -57,7 +66,11 @@ class _Jacobian(ca.Callback):
         return 1
 
     def eval(self, arg):
-        return [self.ev(float(arg[0])).dx_max_dlam]
+        try:
+            return [self.ev(float(arg[0])).dx_max_dlam]
+        except (ParameterError, IntegrationError) as exc:
+            self.ev.errors.append(exc)
+            return [math.nan]
 
 
 class _Xmax(ca.Callback):
@@ -79,7 +92,13 @@ class _Xmax(ca.Callback):
         return "x_max"
 
     def eval(self, arg):
-        return [self.ev(float(arg[0])).x_max]
+        # An exception would cross CasADi's C++ with a traceback; return nan
+        # (the solver then fails) and keep the reason for the result.
+        try:
+            return [self.ev(float(arg[0])).x_max]
+        except (ParameterError, IntegrationError) as exc:
+            self.ev.errors.append(exc)
+            return [math.nan]
 
     def has_jacobian(self):
         return True

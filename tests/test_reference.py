@@ -97,7 +97,7 @@ def test_work_matches_quadrature_of_force(name):
     p = CASES[name]
     lam = 1.3
     for x in np.linspace(p.x0, p.x_m, 9)[1:-1]:
-        num, _ = quad(lambda s: _ivp_force(p, s, 0.0, lam), p.x0, x, epsabs=1e-13, epsrel=1e-13, limit=200)
+        num, _ = quad(lambda s: _ivp_force(p, s, 0.0, lam), p.x0, x, epsabs=1e-13, epsrel=1e-12, limit=200)
         assert ref.work(p, x, lam) == pytest.approx(num, rel=1e-11, abs=1e-12)
     t = ref.work_terms(p, 0.01)
     assert ref.work(p, 0.01, lam) == pytest.approx(
@@ -181,23 +181,35 @@ def test_flat_branch():
     assert ref.t_turn(p, lam) == 0.0
 
 
-def test_barely_moving_stroke_is_tiny_and_accurate():
-    # F(x0) tiny positive: x_max ~ x0 - 2 F(x0) / F'(x0).
-    p = EQ3.replace(x0=0.0)
-    A = p.area
-    drive = A * p.p_l + p.q_in * (p.n - 1) * (p.x_m - p.x_s) ** (p.n - 1) / p.x_m ** p.n
-    kick1 = A * p.p_r * ((p.x_m - p.p_r_at) / p.x_m) ** p.n
-    lam0 = math.sqrt(drive / kick1)  # F(x0; lam0) = 0
-    lam = lam0 * (1 - 1e-9)
+def _dforce_dx(p, x, lam):
+    """dF/dx of Eq. 3 (c_e = 0), N/m, written out."""
+    A, n = math.pi * p.b_l ** 2 / 4, p.n
+    c_left = A * p.p_l * (p.x_m + p.p_l_at) ** n + p.q_in * (n - 1) * (p.x_m - p.x_s) ** (n - 1)
+    c_kick = lam ** 2 * A * p.p_r * (p.x_m - p.p_r_at) ** n
+    return -n * c_left * (p.x_m + x) ** (-n - 1) - n * c_kick * (p.x_m - x) ** (-n - 1)
+
+
+@pytest.mark.parametrize("x0", [0.0, -EQ3.x_s])
+@pytest.mark.parametrize("closeness", [1e-3, 1e-6, 1e-9])
+def test_barely_moving_stroke_is_tiny_and_accurate(x0, closeness):
+    # F(x0) tiny positive: a small oscillation about the equilibrium,
+    # x_max ~ x0 - 2 F(x0) / F'(x0) and t_turn ~ pi sqrt(m_s / -F'(x0)).
+    p = EQ3.replace(x0=x0)
+    A, n = math.pi * p.b_l ** 2 / 4, p.n
+    drive = A * p.p_l * ((p.x_m + p.p_l_at) / (p.x_m + x0)) ** n + \
+        p.q_in * (n - 1) * (p.x_m - p.x_s) ** (n - 1) / (p.x_m + x0) ** n
+    kick1 = A * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - x0)) ** n
+    lam = math.sqrt(drive / kick1) * (1 - closeness)  # F(x0; lam / (1 - closeness)) = 0
     assert ref.moves(p, lam)
-    xm = ref.x_max(p, lam)
-    h = 1e-7
-    dF = (ref.force(p, h, lam) - ref.force(p, -h, lam)) / (2 * h)
-    assert 0 < xm < 1e-9
-    assert xm == pytest.approx(-2 * ref.force(p, 0.0, lam) / dF, rel=1e-5)
-    assert ref.t_turn(p, lam) > 0
-    # Small oscillation: half period pi sqrt(m_s / -F').
-    assert ref.t_turn(p, lam) == pytest.approx(math.pi * math.sqrt(p.m_s / -dF), rel=1e-5)
+    D = ref.x_max(p, lam) - x0
+    dF = _dforce_dx(p, x0, lam)
+    F0 = 2 * closeness * drive  # F(x0) to first order in closeness
+    assert D > 0
+    assert D == pytest.approx(-2 * F0 / dF, rel=30 * closeness + 1e-6)
+    assert ref.t_turn(p, lam) == pytest.approx(math.pi * math.sqrt(p.m_s / -dF), rel=30 * closeness)
+    assert ref.dx_max_dlam(p, lam) < 0
+    # The flat branch just beyond.
+    assert not ref.moves(p, lam / (1 - closeness) ** 2)
 
 
 def test_stroke_close_to_the_head():

@@ -1,0 +1,94 @@
+"""Newton on ``r(lam) = x_max(lam) - x_s`` with the derivative from the
+stroke's sensitivity equations (no finite differences).
+
+``x_max`` falls strictly with ``lam`` where the piston moves, so every
+iterate tells on which side the root lies: the iterates keep a bracket
+inside ``[lam_min, lam_max]``, and a Newton step that leaves it (or a flat
+branch, where ``dr/dlam = 0``) is replaced by bisection. With
+``backend="casadi"`` CasADi's own ``rootfinder`` (plugin ``newton`` or
+``kinsol``) does the iteration on the embeddable ``x_max`` Function instead.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+
+from ..params import ParameterError
+from ..xmax import xmax_function
+from .base import Outcome, Problem, check_positive_int, record
+
+
+@dataclasses.dataclass(frozen=True)
+class Options:
+    """Options of the Newton method.
+
+    Attributes
+    ----------
+    max_iter : int
+        Most Newton iterations (each one stroke with its derivative).
+    backend : {"own", "casadi"}
+        ``own``: the safeguarded loop here. ``casadi``: ``casadi.rootfinder``.
+    plugin : {"newton", "kinsol"}
+        The rootfinder plugin when ``backend="casadi"`` (kinsol with its line search).
+    """
+
+    max_iter: int = 50
+    backend: str = "own"
+    plugin: str = "newton"
+
+    def __post_init__(self):
+        check_positive_int("max_iter", self.max_iter)
+        if self.backend not in ("own", "casadi"):
+            raise ParameterError("backend", self.backend, "must be 'own' or 'casadi'")
+        if self.plugin not in ("newton", "kinsol"):
+            raise ParameterError("plugin", self.plugin, "must be 'newton' or 'kinsol'")
+
+
+def run(prob: Problem, opts: Options) -> Outcome:
+    if opts.backend == "casadi":
+        return _run_casadi(prob, opts)
+    p = prob.p
+    lo, hi = p.lam_min, p.lam_max
+    lam, history = prob.lam0, []
+    for it in range(opts.max_iter + 1):
+        s = prob.ev(lam)
+        record(history, lam, s.x_max)
+        r = s.x_max - p.x_s
+        if abs(r) <= prob.tol:
+            return Outcome(lam, it, history)
+        if it == opts.max_iter:
+            break
+        # x_max falls with lam: r > 0 puts the root above lam.
+        lo, hi = (lam, hi) if r > 0 else (lo, lam)
+        new = lam - r / s.dx_max_dlam if s.dx_max_dlam < 0 else None
+        if new is None or not lo < new < hi:
+            new = 0.5 * (lo + hi)
+        if new == lam:          # the bracket collapsed onto a bound
+            return Outcome(lam, it + 1, history,
+                           failure=f"the bracket collapsed at lam = {lam!r} before |x_max - x_s| <= tol")
+        lam = new
+    return Outcome(lam, opts.max_iter, history,
+                   failure=f"max_iter = {opts.max_iter} reached with |x_max - x_s| = {abs(r):.3g} m")
+
+
+def _run_casadi(prob: Problem, opts: Options) -> Outcome:
+    p = prob.p
+    f = xmax_function(p, evaluator=prob.ev)
+    lam = ca.MX.sym("lam")
+    # Scaled residual (x_max - x_s) / x_s; unknown lam is O(1) already.
+    resid = ca.Function("r", [lam], [(f(lam) - p.x_s) / p.x_s])
+    rf_opts = {"abstol": prob.tol / p.x_s, "max_iter": opts.max_iter, "error_on_fail": False}
+    if opts.plugin == "kinsol":      # without its line search kinsol left lam > 0 (design.md)
+        rf_opts["strategy"] = "linesearch"
+    start = len(prob.ev.log)
+    rf = ca.rootfinder("newton_rf", opts.plugin, resid, rf_opts)
+    sol = float(rf(prob.lam0))
+    st = rf.stats()
+    history: list = []
+    for r in prob.ev.log[start:]:
+        record(history, r.lam, r.x_max)
+    return Outcome(sol, int(st.get("iter_count", len(history))), history,
+                   failure=None if st.get("success", False) else
+                   f"casadi rootfinder ({opts.plugin}) returned {st.get('return_status', 'failure')}",
+                   info={"rootfinder_status": st.get("return_status"), "plugin": opts.plugin})
