@@ -71,9 +71,33 @@ def build_parser() -> argparse.ArgumentParser:
                     help="bore scale lam = b_r / b_l (a finite number > 0)")
     sp.set_defaults(func=cmd_simulate)
 
-    # Later subcommands (solve, compare, reproduce, sweep): one add_parser with
-    # parents=[common] and set_defaults(func=cmd_<name>) each.
+    def solver_args(sp, lam0_help):
+        sp.add_argument("--lam0", default="1.0", metavar="L", help=lam0_help)
+        sp.add_argument("--tol", default=None, metavar="T",
+                        help="tolerance on |x_max - x_s|, m (default %(default)s: "
+                             "1e-12 for solve, 1e-10 for compare)")
+
+    sp = sub.add_parser("solve", parents=[common], help="find lam with x_max(lam) = x_s",
+                        description="Find the bore scale lam whose stroke turns at x_s.")
+    sp.add_argument("--method", default="newton", metavar="M",
+                    help="one of " + ", ".join(_methods()) + " (default newton)")
+    solver_args(sp, "start value of lam (default 1.0)")
+    sp.add_argument("--option", dest="options", action="append", default=[],
+                    metavar="KEY=VALUE", help="an option of the method (repeatable), "
+                                              "e.g. max_iter=20, s0=0.25, n_mesh=80")
+    sp.set_defaults(func=cmd_solve)
+
+    sp = sub.add_parser("compare", parents=[common], help="every method side by side",
+                        description="Run every method from the same lam0 and tabulate them "
+                                    "with the closed-form reference.")
+    solver_args(sp, "start value of lam for every method (default 1.0)")
+    sp.set_defaults(func=cmd_compare)
     return parser
+
+
+def _methods():
+    from .solvers import METHODS
+    return METHODS
 
 
 # -- shared helpers ------------------------------------------------------------
@@ -170,6 +194,97 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         ("moves", "yes" if s.moves else "no (net force at x0 <= 0: x_max = x0)"),
     ])
     return EXIT_OK
+
+
+def _solver_inputs(args) -> tuple[float, float | None]:
+    lam0 = parse_float("lam0", args.lam0, "must be a finite number > 0")
+    tol = None if args.tol is None else parse_float("tol", args.tol, "must be a finite number > 0")
+    return lam0, tol
+
+
+def _parse_options(items: Sequence[str]) -> dict[str, Any]:
+    """``["KEY=VALUE"]`` -> options; values become int, float, bool or stay text."""
+    out: dict[str, Any] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or not key:
+            raise ParameterError("--option", item, "must have the form KEY=VALUE, e.g. max_iter=20")
+        value: Any = text
+        if text.lower() in ("true", "false"):
+            value = text.lower() == "true"
+        else:
+            for conv in (int, float):
+                try:
+                    value = conv(text)
+                    break
+                except ValueError:
+                    pass
+        out[key] = value
+    return out
+
+
+def _solve_rows(r, p: EngineParams) -> list[tuple[str, str]]:
+    rows = [("method", r.method), ("converged", "yes" if r.converged else "NO"),
+            ("lam", f"{r.lam:.12g}"),
+            ("kickback bore", f"{r.lam * p.b_l * 1e3:.6g} mm (b_r = lam * b_l)"),
+            ("x_max", f"{r.x_max:.12g} m"),
+            ("|x_max - x_s|", f"{abs(r.residual):.3g} m (tol {r.tol:g} m)"),
+            ("iterations", str(r.iterations)), ("n_sim", str(r.n_sim)),
+            ("time", f"{r.time_s * 1e3:.1f} ms"), ("t_turn", f"{r.t_turn * 1e3:.6g} ms")]
+    if p.c_e > 0:
+        rows += [("energy_out", f"{r.energy_out:.6g} J"), ("power", f"{r.power:.6g} W")]
+    return rows + [("message", r.message)]
+
+
+def cmd_solve(args: argparse.Namespace) -> int:
+    """``linear-engine solve --method M --lam0 L --tol T``."""
+    from .solvers import DEFAULT_TOL, solve
+
+    p = load_params(args)
+    lam0, tol = _solver_inputs(args)
+    r = solve(p, args.method, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
+              **_parse_options(args.options))
+    if args.json:
+        print_json(r.to_dict(), p)
+    else:
+        print_summary(_solve_rows(r, p))
+    return EXIT_OK if r.converged else EXIT_FAILED
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``linear-engine compare``: every method from the same lam0."""
+    from .compare import PAPER_LAM, compare
+
+    p = load_params(args)
+    lam0, tol = _solver_inputs(args)
+    c = compare(p, lam0=lam0, tol=1e-10 if tol is None else tol)
+    if args.json:
+        print_json(c.to_dict(), p)
+        return EXIT_OK if c.all_converged else EXIT_FAILED
+    ref = c.lam_ref
+    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {lam0:g}, "
+          f"tol = {c.tol:g} m")
+    head = ("method", "lam", "|lam - lam*|", "|x_max - x_s| m", "iter", "n_sim", "time ms",
+            "converged")
+    rows = [head]
+    for r in c.results:
+        err = f"{abs(r.lam - ref):.1e}" if math.isfinite(ref) and math.isfinite(r.lam) else "-"
+        rows.append((r.method, f"{r.lam:.12f}", err, f"{abs(r.residual):.1e}", str(r.iterations),
+                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", "yes" if r.converged else "NO"))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    for row in rows:
+        print("  ".join(cell.rjust(w) if i else cell.ljust(w)
+                        for i, (cell, w) in enumerate(zip(row, widths))))
+    if math.isfinite(ref):
+        print(f"closed-form reference lam* = {ref:.13f} (design.md section 3)")
+    for r in c.results:
+        if not r.converged:
+            print(f"{r.method}: {r.message}")
+    print(f"The paper reports lam = {PAPER_LAM}; its printed Eq. 3 cannot give it (lam* < "
+          f"sqrt(p_l/p_r) = {p.lam_bound:.4f} here). The reading p_l at x = +x_s does: "
+          "try --preset paper-bdc, and `linear-engine reproduce` for the paper's figures.")
+    return EXIT_OK if c.all_converged else EXIT_FAILED
 
 
 # -- entry point -----------------------------------------------------------------

@@ -11,8 +11,11 @@ branch, where ``dr/dlam = 0``) is replaced by bisection. With
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import casadi as ca
+
+from .. import model
 
 from ..params import ParameterError
 from ..xmax import xmax_function
@@ -61,7 +64,12 @@ def run(prob: Problem, opts: Options) -> Outcome:
             break
         # x_max falls with lam: r > 0 puts the root above lam.
         lo, hi = (lam, hi) if r > 0 else (lo, lam)
-        new = lam - r / s.dx_max_dlam if s.dx_max_dlam < 0 else None
+        if s.moves:
+            new = lam - r / s.dx_max_dlam if s.dx_max_dlam < 0 else None
+        else:
+            lam_f, d_f = _flat_edge(p)
+            hi = min(hi, lam_f)
+            new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else None
         if new is None or not lo < new < hi:
             new = 0.5 * (lo + hi)
         if new == lam:          # the bracket collapsed onto a bound
@@ -92,3 +100,23 @@ def _run_casadi(prob: Problem, opts: Options) -> Outcome:
                    failure=None if st.get("success", False) else
                    f"casadi rootfinder ({opts.plugin}) returned {st.get('return_status', 'failure')}",
                    info={"rootfinder_status": st.get("return_status"), "plugin": opts.plugin})
+
+
+def _flat_edge(p) -> tuple[float, float]:
+    """Where the flat branch ends, and the slope of ``x_max`` there.
+
+    The net force at rest at ``x0`` is ``G - lam^2 K``: the piston moves for
+    ``lam < lam_f = sqrt(G / K)``. Just below ``lam_f`` it swings about the
+    equilibrium near ``x0`` with stiffness ``k = -dF/dx``, so
+    ``x_max - x0 ~ 2 F(x0) / k`` and ``dx_max/dlam -> -4 lam_f K / k``:
+    a Newton step from the edge without integrating anything.
+    Returns ``(lam_f, slope)``, or ``(inf, 0)`` if no lam moves the piston.
+    """
+    x = ca.SX.sym("x")
+    g = model.force(p, p.x0, 0.0, 0.0)
+    k_kick = g - model.force(p, p.x0, 0.0, 1.0)
+    if g <= 0 or k_kick <= 0:
+        return math.inf, 0.0
+    lam_f = math.sqrt(g / k_kick)
+    stiff = -float(ca.Function("dF", [x], [ca.jacobian(model.force(p, x, 0.0, lam_f), x)])(p.x0))
+    return lam_f, (-4 * lam_f * k_kick / stiff if stiff > 0 else 0.0)
