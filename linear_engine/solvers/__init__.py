@@ -132,16 +132,20 @@ def _diagnose(prob: Problem, failure: str | None, x_max: float) -> str:
         lo, hi = ev(p.lam_min), ev(p.lam_max)
     except IntegrationError as exc:
         return head + (failure or "") + f"; integration failed at a bound: {exc}"
+    own = f" (the method reported: {failure})" if failure else ""
     if not lo.moves:
-        return head + (f"flat branch: the piston does not move right for any lam in "
-                       f"[{p.lam_min}, {p.lam_max}] (net force at x0 <= 0 even at lam_min); "
-                       "lower lam_min, or raise p_l or q_in")
-    if lo.x_max < p.x_s:
-        return head + (f"root outside bounds: even lam_min = {p.lam_min} gives x_max = "
-                       f"{lo.x_max:.6g} m < x_s = {p.x_s} m; lower lam_min")
-    if hi.x_max > p.x_s:
-        return head + (f"root outside bounds: even lam_max = {p.lam_max} gives x_max = "
-                       f"{hi.x_max:.6g} m > x_s = {p.x_s} m; raise lam_max")
-    msg = head + (failure or f"|x_max - x_s| = {abs(x_max - p.x_s):.3g} m > tol = {prob.tol:g} m")
-    return msg + ("; the root lies inside the bounds: try more iterations (max_iter), "
-                  "a start lam0 nearer the root, a looser tol, or method='newton'")
+        cause = (f"flat branch: the piston does not move right for any lam in "
+                 f"[{p.lam_min}, {p.lam_max}] (net force at x0 <= 0 even at lam_min); "
+                 "lower lam_min, or raise p_l or q_in")
+    elif lo.x_max < p.x_s:
+        cause = (f"root outside bounds: even lam_min = {p.lam_min} gives x_max = "
+                 f"{lo.x_max:.6g} m < x_s = {p.x_s} m; lower lam_min")
+    elif hi.x_max > p.x_s:
+        cause = (f"root outside bounds: even lam_max = {p.lam_max} gives x_max = "
+                 f"{hi.x_max:.6g} m > x_s = {p.x_s} m; raise lam_max")
+    else:
+        return head + (failure or f"|x_max - x_s| = {abs(x_max - p.x_s):.3g} m > tol = "
+                       f"{prob.tol:g} m") + (
+            "; the root lies inside the bounds: try more iterations (max_iter), "
+            "a start lam0 nearer the root, a looser tol, or method='newton'")
+    return head + cause + own

@@ -72,7 +72,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
             new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else None
         if new is None or not lo < new < hi:
             new = 0.5 * (lo + hi)
-        if new == lam:          # the bracket collapsed onto a bound
+        if hi <= lo or new == lam:          # the bracket collapsed onto a bound
             return Outcome(lam, it + 1, history,
                            failure=f"the bracket collapsed at lam = {lam!r} before |x_max - x_s| <= tol")
         lam = new

@@ -1,0 +1,117 @@
+"""The paper's heuristic step search (its Eqs. 6-8) on ``x_max(lam)``.
+
+From ``lam_0``, for ``j = 0, 1, 2, ...``::
+
+    lam_{j+1} = lam_j + p_j s_j                                         (6)
+    p_j = +1 if x_s <= x_max(lam_j) else -1
+    if (x_s - x_max(lam_j)) (x_s - x_max(lam_{j+1})) < 0:
+        s_{j+1} = s_j |x_s - x_max(lam_{j+1})| / |x_max(lam_j) - x_max(lam_{j+1})|   (7)
+    else:
+        s_{j+1} = s_j                                                   (8)
+
+Eq. 7 is a secant step from ``lam_{j+1}`` back across the root; Eq. 8 keeps
+the step. Run on an accurate ``x_max`` the two alternate and the iteration
+converges with an order of about 1.34 per evaluation (design.md section 4).
+
+The paper gives no initial step, no stopping rule and nothing that keeps
+``lam`` inside its own bounds (Eq. 4). What is added here, and only this:
+
+* ``s_0`` (option ``s0``, default 0.5, see :class:`Options`);
+* stop when ``|x_max(lam_j) - x_s| <= tol`` (``tol`` of ``solve``), or after
+  ``max_iter`` steps (a failure);
+* the bounds of Eq. 4: a step that would leave ``[lam_min, lam_max]`` is
+  clipped to the bound, and the clipped length is the step ``s_j`` that
+  Eq. 7 scales (so Eq. 7 stays the secant through the points actually
+  evaluated). An iterate on a bound whose direction ``p_j`` still points
+  outward stops with a failure: ``x_max`` falls strictly with ``lam``, so
+  the root lies outside the bounds;
+* a step lost in round-off (``lam_j + p_j s_j == lam_j``) stops with a
+  failure instead of repeating the same point until ``max_iter``.
+
+The flat branch (``F(x0) <= 0``: the piston does not move, ``x_max = x0 <
+x_s``) needs nothing more: there ``p_j = -1``, which is the right way, and
+Eq. 8 keeps a constant step, so within ``(lam_j - lam_min) / s_j`` steps the
+piston moves or the iterate sits on ``lam_min`` pointing outward and stops.
+"""
+from __future__ import annotations
+
+import dataclasses
+
+from .base import Outcome, Problem, check_positive, check_positive_int, record
+
+
+@dataclasses.dataclass(frozen=True)
+class Options:
+    """Options of the heuristic (paper's Eqs. 6-8).
+
+    Attributes
+    ----------
+    s0 : float
+        Initial step ``s_0`` of Eq. 6, dimensionless (the paper gives none).
+        Default 0.5: ``lam`` is O(1), and from the paper's starts ``lam_0 = 1``
+        and ``2`` a step of 0.5 crosses the root of both presets (``lam* =
+        1.040`` and ``1.461``) within two steps, after which Eq. 7 shrinks it.
+        A much smaller step spends ``|lam_0 - lam*| / s_0`` evaluations at
+        constant step (Eq. 8) before the first crossing; a larger one only
+        overshoots further on the first step (the bounds clip it).
+    max_iter : int
+        Most steps (each one stroke). Default 200, far more than the ~10-15
+        the presets need, so that reaching it means something is wrong.
+    """
+
+    s0: float = 0.5
+    max_iter: int = 200
+
+    def __post_init__(self):
+        check_positive("s0", self.s0)
+        check_positive_int("max_iter", self.max_iter)
+
+
+def run(prob: Problem, opts: Options) -> Outcome:
+    """Iterate Eqs. 6-8 from ``prob.lam0`` (see the module docstring for what is added).
+
+    Every evaluated ``lam`` is one entry of the history, starting with ``lam0``;
+    ``iterations`` is the number of steps taken.
+    """
+    p = prob.p
+    lo, hi = p.lam_min, p.lam_max
+    x_s = p.x_s
+    lam, step = prob.lam0, float(opts.s0)
+    history: list = []
+    if not lo <= lam <= hi:
+        # Eq. 4 holds for every iterate, the start included.
+        return Outcome(lam, 0, history,
+                       failure=f"lam0 = {lam!r} lies outside [lam_min, lam_max] = [{lo}, {hi}]")
+    x = prob.ev(lam).x_max
+    record(history, lam, x)
+    for it in range(opts.max_iter + 1):
+        r = x - x_s
+        if abs(r) <= prob.tol:
+            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step})
+        if it == opts.max_iter:
+            break
+        direction = 1.0 if x_s <= x else -1.0
+        if (direction > 0 and lam >= hi) or (direction < 0 and lam <= lo):
+            bound, name = (hi, "lam_max") if direction > 0 else (lo, "lam_min")
+            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step},
+                           failure=f"root outside bounds: at {name} = {bound} x_max = {x:.6g} m "
+                                   f"{'>' if direction > 0 else '<'} x_s = {x_s} m and the "
+                                   f"search direction points out of [lam_min, lam_max]")
+        new = lam + direction * step                           # Eq. 6
+        if new > hi or new < lo:                                # Eq. 4: clip to the bound
+            new = hi if new > hi else lo
+            step = abs(new - lam)
+        if new == lam:
+            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step},
+                           failure=f"step s = {step:.3g} lost in round-off at lam = {lam!r} with "
+                                   f"|x_max - x_s| = {abs(r):.3g} m > tol = {prob.tol:g} m; "
+                                   "x_max cannot resolve so tight a tol")
+        x_new = prob.ev(new).x_max
+        record(history, new, x_new)
+        if (x_s - x) * (x_s - x_new) < 0:                       # Eq. 7
+            step = step * abs(x_s - x_new) / abs(x - x_new)
+        # else Eq. 8: the step is kept
+        lam, x = new, x_new
+    return Outcome(lam, opts.max_iter, history, info={"s0": opts.s0, "step": step},
+                   failure=f"max_iter = {opts.max_iter} reached with "
+                           f"|x_max - x_s| = {abs(x - x_s):.3g} m")
