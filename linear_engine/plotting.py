@@ -28,7 +28,7 @@ from .result import SolveResult
 from .simulate import SimOptions, SimResult, simulate
 
 __all__ = ["FORMATS", "convergence_figure", "fig2_figure", "fig3_figure", "stroke_figure",
-           "lam_star_figure", "figure_path"]
+           "lam_star_figure", "lam_star_curves", "figure_path", "atomic_write"]
 
 FORMATS = ("png", "pdf", "svg")
 
@@ -81,17 +81,19 @@ def _new_figure(width: float, height: float):
     return fig
 
 
-def _save(fig, path, fmt) -> Path:
-    """Write ``fig`` atomically; return the path written."""
-    import matplotlib
+def atomic_write(path: str | os.PathLike, write) -> Path:
+    """Write a file atomically: ``write(fh)`` into a temporary file beside it, then rename.
 
-    path, fmt = figure_path(path, fmt)
+    The folder is created if missing; the file gets the usual permissions
+    (0666 less the umask). On any error the temporary file is removed and
+    an existing ``path`` is left as it was.
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}-", suffix=f".{fmt}.tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}-", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "wb") as fh, matplotlib.rc_context(_STYLE):
-            fig.savefig(fh, format=fmt, dpi=PNG_DPI if fmt == "png" else None,
-                        metadata=_metadata(fmt))
+        with os.fdopen(fd, "wb") as fh:
+            write(fh)
         os.chmod(tmp, 0o666 & ~_umask())
         os.replace(tmp, path)
     except BaseException:
@@ -101,6 +103,19 @@ def _save(fig, path, fmt) -> Path:
             pass
         raise
     return path
+
+
+def _save(fig, path, fmt) -> Path:
+    """Write ``fig`` atomically; return the path written."""
+    import matplotlib
+
+    path, fmt = figure_path(path, fmt)
+
+    def write(fh):
+        with matplotlib.rc_context(_STYLE):
+            fig.savefig(fh, format=fmt, dpi=PNG_DPI if fmt == "png" else None,
+                        metadata=_metadata(fmt))
+    return atomic_write(path, write)
 
 
 def _umask() -> int:

@@ -53,7 +53,9 @@ class SimOptions:
     ----------
     rtol, atol : float
         CVODES relative and absolute tolerances on the scaled state
-        (position in units of ``x_m``), dimensionless.
+        (position in units of ``x_m``), dimensionless. The defaults put
+        ``x_max`` within 2e-14 m of the closed form on the presets, at
+        7% more time than 1e-12 / 1e-13 (which gave 2.5e-13 m).
     method : {"adams", "bdf"}
         Linear multistep method. Adams with functional iteration measured
         3x faster than BDF/Newton on this non-stiff problem.
@@ -64,8 +66,8 @@ class SimOptions:
         CVODES step limit per chunk.
     """
 
-    rtol: float = 1e-12
-    atol: float = 1e-13
+    rtol: float = 1e-13
+    atol: float = 1e-14
     method: str = "adams"
     n_grid: int = 64
     max_num_steps: int = 100000

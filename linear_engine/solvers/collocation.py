@@ -84,7 +84,10 @@ class Options:
     Attributes
     ----------
     n_mesh : int
-        Uniform mesh intervals over the stroke (>= 2).
+        Uniform mesh intervals over the stroke (>= 2). The default 40 (with
+        Radau degree 4) measured |lam - lam*| <= 5.2e-11 and |x_max - x_s|
+        <= 8.7e-13 m on paper-eq3, paper-bdc and a non-symmetric case, so
+        the default tol of ``solve`` is met; 20 gave up to 6.1e-9 in lam.
     degree : int
         Collocation points per interval (1..9).
     scheme : {"radau", "legendre"}
@@ -97,7 +100,7 @@ class Options:
         discretization error estimate ``|lam(n) - lam(2n)|``.
     """
 
-    n_mesh: int = 20
+    n_mesh: int = 40
     degree: int = 4
     scheme: str = "radau"
     max_iter: int = 200

@@ -1,0 +1,167 @@
+"""The derivative-based methods (ipopt, shooting, newton with both backends)
+against the closed-form root, against each other, and on their failure causes."""
+import math
+
+import pytest
+
+import linear_engine as le
+from linear_engine import reference
+from linear_engine.solvers import shooting
+
+EQ3 = le.EngineParams.from_preset("paper-eq3")
+BDC = le.EngineParams.from_preset("paper-bdc")
+CASES = {
+    "paper-eq3": EQ3,
+    "paper-bdc": BDC,                   # p_l_at = +x_s: not symmetric
+    "x0=0": EQ3.replace(x0=0.0),        # lam0 = 2 lies on its flat branch (lam_f = 1.04)
+    "x_s!=-x0": EQ3.replace(x0=-0.015, x_s=0.02, p_r_at=0.005, q_in=12.0),
+}
+METHODS = {
+    "ipopt": ("ipopt", {}),
+    "shooting": ("shooting", {}),
+    "newton-own": ("newton", {"backend": "own"}),
+    "newton-casadi": ("newton", {"backend": "casadi"}),
+}
+LAM0 = (1.0, 2.0)
+
+
+def _params():
+    for m in METHODS:
+        for c in CASES:
+            for lam0 in LAM0:
+                marks = []
+                if (m, c, lam0) == ("newton-casadi", "x0=0", 2.0):
+                    marks = [pytest.mark.xfail(reason="newton backend=casadi: rootfinder starts on "
+                                               "the flat branch (dx_max/dlam = 0) and steps to nan",
+                                               strict=False)]
+                yield pytest.param(m, c, lam0, id=f"{m}-{c}-{lam0}", marks=marks)
+
+
+@pytest.mark.parametrize("mname, case, lam0", list(_params()))
+def test_root_matches_closed_form(mname, case, lam0):
+    method, kw = METHODS[mname]
+    p = CASES[case]
+    r = le.solve(p, method, lam0, **kw)
+    assert r.converged, r.message
+    assert abs(r.lam - reference.lam_star(p)) <= 1e-9
+    assert abs(r.residual) <= r.tol == 1e-12
+    assert r.history and r.n_sim >= 1 and r.iterations >= 1
+
+
+@pytest.mark.parametrize("case", CASES)
+@pytest.mark.parametrize("lam0", LAM0)
+def test_newton_own_needs_at_most_5_strokes(case, lam0):
+    r = le.solve(CASES[case], "newton", lam0, tol=1e-10)
+    assert r.converged and r.n_sim <= 5, (r.n_sim, r.message)
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_ipopt_and_shooting_agree_with_newton(case):
+    p = CASES[case]
+    ref = le.solve(p, "newton", 1.0)
+    assert ref.converged
+    for method in ("ipopt", "shooting"):
+        for lam0 in LAM0:
+            r = le.solve(p, method, lam0)
+            assert r.converged and abs(r.lam - ref.lam) <= 1e-9, (method, lam0, r.message)
+
+
+def test_ipopt_reports_its_iterations_and_strokes():
+    r = le.solve(EQ3, "ipopt", 2.0)
+    assert r.converged
+    assert r.info["ipopt_status"] == "Solve_Succeeded"
+    assert r.iterations == r.info["ipopt_iter_count"] >= 1
+    # history: every stroke integrated during the solve (the re-check is cached)
+    assert len(r.history) == r.n_sim
+    assert r.history[0].lam == 2.0
+    assert any(h.lam == r.lam for h in r.history)
+    assert all(h.step is not None for h in r.history[:-1])
+
+
+def test_ipopt_max_iter_1_fails_with_a_message():
+    r = le.solve(EQ3, "ipopt", 2.0, max_iter=1)
+    assert not r.converged
+    assert "IPOPT returned Maximum_Iterations_Exceeded" in r.message
+    assert "try more iterations (max_iter)" in r.message
+    assert r.info["ipopt_status"] == "Maximum_Iterations_Exceeded"
+
+
+def test_ipopt_names_a_failed_stroke():
+    r = le.solve(EQ3, "ipopt", 1.0, sim_options=le.SimOptions(max_num_steps=30))
+    assert not r.converged
+    assert "first stroke error" in r.message and "CV_TOO_MUCH_WORK" in r.message
+
+
+@pytest.mark.parametrize("mname", [*METHODS, "shooting-kinsol"])
+@pytest.mark.parametrize("lam0", [0.5, 1.0])
+def test_root_outside_bounds(mname, lam0):
+    method, kw = METHODS.get(mname, ("shooting", {"plugin": "kinsol"}))
+    r = le.solve(EQ3.replace(lam_max=1.0), method, lam0, **kw)
+    assert not r.converged
+    assert "root outside bounds" in r.message and "raise lam_max" in r.message
+
+
+def test_shooting_counts_and_time():
+    r = le.solve(BDC, "shooting", 1.0)
+    assert r.converged
+    n_shoot = r.info["n_shooting_integrations"]
+    # one stroke for T_guess at lam0, one for the first-turn check (reused by
+    # the re-check), and the shooting's own integrations
+    assert r.n_sim == n_shoot + 2
+    assert len(r.history) == n_shoot and r.history[0].lam == 1.0
+    assert r.iterations in (len(r.history) - 1, len(r.history) - 2)   # + the final residual check
+    assert r.info["T"] == pytest.approx(reference.t_turn(BDC, r.lam), rel=1e-6)
+    assert r.info["T_guess"] == pytest.approx(reference.t_turn(BDC, 1.0), rel=1e-8)
+
+
+@pytest.mark.parametrize("p", [EQ3, BDC], ids=["paper-eq3", "paper-bdc"])
+@pytest.mark.parametrize("lam0", LAM0)
+def test_shooting_kinsol(p, lam0):
+    r = le.solve(p, "shooting", lam0, plugin="kinsol")
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+
+
+def test_shooting_from_the_flat_branch_starts_off_it():
+    p = CASES["x0=0"]
+    assert not reference.moves(p, 2.0)
+    r = le.solve(p, "shooting", 2.0)
+    assert r.converged and r.info["lam_start"] < 2.0 and reference.moves(p, r.info["lam_start"])
+
+
+def test_shooting_detects_a_later_turning_point(monkeypatch):
+    # A stroke-time guess of three strokes leads Newton to the third turning
+    # point; with a generator load that is a wrong lam.
+    orig = shooting._t_guess
+    monkeypatch.setattr(shooting, "_t_guess", lambda prob, lam: 3.0 * orig(prob, lam))
+    r = le.solve(EQ3.replace(c_e=5.0), "shooting", 1.0)
+    assert not r.converged
+    assert "shooting converged to a later turning point" in r.message
+    assert "try lam0 nearer the root" in r.message
+    assert r.info["T"] > 2.5 * r.t_turn
+
+
+@pytest.mark.parametrize("method, kw, key", [
+    ("ipopt", {"max_iter": 0}, "max_iter"),
+    ("ipopt", {"print_level": 13}, "print_level"),
+    ("ipopt", {"tol": -1.0}, "tol"),
+    ("shooting", {"plugin": "fast"}, "plugin"),
+    ("shooting", {"max_iter": 1.5}, "max_iter"),
+])
+def test_bad_options_name_the_key(method, kw, key):
+    with pytest.raises(le.ParameterError) as e:
+        le.solve(EQ3, method, 1.0, **kw)
+    assert e.value.key == key
+
+
+@pytest.mark.parametrize("method, kw", [
+    ("ipopt", {}), ("ipopt", {"max_iter": 1}), ("shooting", {}), ("shooting", {"max_iter": 1}),
+])
+def test_silent_by_default(capfd, method, kw):
+    le.solve(BDC, method, 2.0, **kw)
+    out, err = capfd.readouterr()
+    assert out == "" and err == ""
+
+
+def test_nan_start_never_reaches_the_methods():
+    with pytest.raises(le.ParameterError):
+        le.solve(EQ3, "shooting", math.nan)
