@@ -13,7 +13,10 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
+import tempfile
+from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
@@ -69,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "first turning point.")
     sp.add_argument("--lam", required=True, metavar="L",
                     help="bore scale lam = b_r / b_l (a finite number > 0)")
+    sp.add_argument("--plot", metavar="FILE",
+                    help="also draw the stroke (x(t), v(t), v(x), pressures and forces) to FILE")
+    format_arg(sp, "format of --plot (default: from the suffix of FILE, else png)", None)
     sp.set_defaults(func=cmd_simulate)
 
     def solver_args(sp, lam0_help):
@@ -91,8 +97,29 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Run every method from the same lam0 and tabulate them "
                                     "with the closed-form reference.")
     solver_args(sp, "start value of lam for every method (default 1.0)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write the convergence figure DIR/convergence.<format>")
+    format_arg(sp, "format of --plot (default png)")
     sp.set_defaults(func=cmd_compare)
+
+    sp = sub.add_parser("reproduce", help="the paper's figures and a report against it",
+                        description="Regenerate the paper's Figs. 2 (a, b) and 3 for both "
+                                    "presets (paper-eq3, paper-bdc), the lam*(x_m) figure, and "
+                                    "report.md setting the paper's numbers against this "
+                                    "project's. Always runs both presets.")
+    sp.add_argument("--out", required=True, metavar="DIR",
+                    help="output folder (created if missing; must be writable)")
+    format_arg(sp, "figure format (default png)")
+    sp.add_argument("--json", action="store_true",
+                    help="print one JSON document on stdout instead of a summary")
+    sp.set_defaults(func=cmd_reproduce)
     return parser
+
+
+def format_arg(sp, help_text, default="png"):
+    """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
+    from .plotting import FORMATS
+    sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
 
 
 def _methods():
@@ -144,6 +171,33 @@ def load_params(args: argparse.Namespace) -> EngineParams:
     return p.replace(**changes) if changes else p
 
 
+def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
+    """``folder``, created if missing, after checking that a file can be written in it.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``key`` and ``value`` (default: the folder) when the folder
+        cannot be made or written in.
+    """
+    path = Path(folder)
+    where = "" if value is None else f"its folder {str(path)!r} "
+
+    def bad(reason):
+        return ParameterError(key, str(path) if value is None else value,
+                              f"{where}must be a writable folder ({reason})")
+    if path.exists() and not path.is_dir():
+        raise bad("it is a file")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=path)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise bad(exc.strerror or type(exc).__name__) from None
+    return path
+
+
 def _jsonable(obj: Any) -> Any:
     """``obj`` with non-finite floats as None (strict JSON has no NaN)."""
     if isinstance(obj, float):
@@ -178,9 +232,24 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     lam = parse_float("lam", args.lam, "must be a finite number > 0")
     if not math.isfinite(lam) or lam <= 0:
         raise ParameterError("lam", lam, "must be a finite number > 0")
+    plot_file = None
+    if args.plot is not None:
+        from .plotting import figure_path
+        plot_file, fmt = figure_path(args.plot, args.fmt)
+        if plot_file.is_dir():
+            raise ParameterError("--plot", args.plot, "must be a file name, not a folder")
+        writable_folder("--plot", plot_file.parent, args.plot)
+    elif args.fmt is not None:
+        raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam)
+    if plot_file is not None:
+        from .plotting import stroke_figure
+        plot_file = stroke_figure(p, s, plot_file, fmt)
     if args.json:
-        print_json(s.to_dict(), p)
+        doc = s.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
         return EXIT_OK
     print_summary([
         ("preset", args.preset + (f" + {args.params}" if args.params else "")
@@ -192,7 +261,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         ("dx_max/dlam", f"{s.dx_max_dlam:.7g} m"),
         ("energy_out", f"{s.energy_out:.7g} J"),
         ("moves", "yes" if s.moves else "no (net force at x0 <= 0: x_max = x0)"),
-    ])
+    ] + ([("plot", str(plot_file))] if plot_file is not None else []))
     return EXIT_OK
 
 
@@ -258,9 +327,17 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=1e-10 if tol is None else tol)
+    plot_file = None
+    if plot_dir is not None:
+        from .plotting import convergence_figure
+        plot_file = convergence_figure(c, p, plot_dir / "convergence", args.fmt)
     if args.json:
-        print_json(c.to_dict(), p)
+        doc = c.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
         return EXIT_OK if c.all_converged else EXIT_FAILED
     ref = c.lam_ref
     print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {lam0:g}, "
@@ -284,7 +361,32 @@ def cmd_compare(args: argparse.Namespace) -> int:
     print(f"The paper reports lam = {PAPER_LAM}; its printed Eq. 3 cannot give it (lam* < "
           f"sqrt(p_l/p_r) = {p.lam_bound:.4f} here). The reading p_l at x = +x_s does: "
           "try --preset paper-bdc, and `linear-engine reproduce` for the paper's figures.")
+    if plot_file is not None:
+        print(f"convergence figure: {plot_file}")
     return EXIT_OK if c.all_converged else EXIT_FAILED
+
+
+def cmd_reproduce(args: argparse.Namespace) -> int:
+    """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
+    from .reproduce import reproduce
+
+    out = writable_folder("--out", args.out)
+    res = reproduce(out, args.fmt)
+    if args.json:
+        print(json.dumps(_jsonable(res), allow_nan=False))
+        return EXIT_OK if res["all_converged"] else EXIT_FAILED
+    paper = res["paper"]
+    print(f"paper: lam = {paper['lam']}, kickback bore {paper['bore_m'] * 1e3:.6g} mm, "
+          "iterations not given")
+    for name, d in res["presets"].items():
+        runs = ", ".join(f"from lam0 = {r['lam0']:g}: lam = {r['lam']:.12g} in "
+                         f"{r['iterations']} iterations" + ("" if r["converged"] else " (NOT converged)")
+                         for r in d["runs"])
+        print(f"{name}: closed-form lam* = {d['lam_star']:.12g} "
+              f"(bore {d['bore_star_mm']:.6g} mm); heuristic {runs}")
+    for key, path in res["paths"].items():
+        print(f"wrote {path}")
+    return EXIT_OK if res["all_converged"] else EXIT_FAILED
 
 
 # -- entry point -----------------------------------------------------------------

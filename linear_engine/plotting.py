@@ -155,8 +155,8 @@ def _plain_log_ticks(axis):
     axis.set_minor_formatter(NullFormatter())
 
 
-def _panel_label(ax, text):
-    ax.set_title(text, loc="left", fontweight="bold")
+def _panel_label(ax, text, bold=True):
+    ax.set_title(text, loc="left", fontweight="bold" if bold else "normal")
 
 
 # -- convergence of the methods ------------------------------------------------
@@ -175,7 +175,11 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
         Output file.
     fmt : {"png", "pdf", "svg"}, optional
 
-    Iterate 0 is each method's start. Where the closed form does not apply
+    Iterate 0 is each method's start; ``x_max`` is what each method's history
+    holds (nan, so not drawn, where a method has none, e.g. collocation's
+    inner iterates), except at the final iterate, where it is ``solve``'s
+    re-check with :func:`~linear_engine.simulate.simulate`, so that a method
+    that believes it hit ``x_s`` exactly is shown at its true error. Where the closed form does not apply
     (``c_e > 0``) the reference ``lam`` is that of the converged method with
     the smallest residual. Values at or below double round-off are drawn on
     the round-off line (a log axis cannot show 0).
@@ -197,6 +201,8 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
         xm = np.array([h.x_max for h in r.history], dtype=float)
         if lam.size == 0:
             lam, xm = np.array([r.lam]), np.array([r.x_max])
+        elif lam[-1] == r.lam and math.isfinite(r.x_max):
+            xm[-1] = r.x_max       # solve's re-check with simulate, not the method's own view
         k = np.arange(lam.size)
         style = dict(color=_COLORS[i % 7], marker=_MARKERS[i % 7], ls=_DASHES[i % 7],
                      label=r.method + ("" if r.converged else " (not converged)"))
@@ -278,8 +284,12 @@ def fig2_figure(p: EngineParams, path, fmt: str | None = None,
         ax_l.xaxis.get_major_locator().set_params(integer=True)
     axes[0, 0].set_ylabel(r"max $x$ (mm)")
     axes[1, 0].set_ylabel(r"bore scale $\lambda = b_r/b_l$ (–)")
-    axes[0, -1].legend(loc="lower right")
-    axes[1, -1].legend(loc="upper right")
+    handles, labels = [], []
+    for ax in (axes[0, -1], axes[1, -1]):
+        h, lab = ax.get_legend_handles_labels()
+        handles += h
+        labels += lab
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels))
     if title:
         fig.suptitle(title, fontsize=8)
     return _save(fig, path, fmt)
@@ -315,7 +325,7 @@ def fig3_figure(p: EngineParams, lam: float, path, fmt: str | None = None,
     ax_v.set_xlabel(r"time $t$ (ms)")
     ax_x.legend(loc="lower right")
     _panel_label(ax_x, rf"$\lambda$ = {s.lam:.6g}: $x_{{max}}$ = {s.x_max * 1e3:.4f} mm "
-                       rf"at $t$ = {s.t_turn * 1e3:.3f} ms")
+                       rf"at $t$ = {s.t_turn * 1e3:.3f} ms", bold=False)
     if title:
         fig.suptitle(title, fontsize=8)
     return _save(fig, path, fmt)

@@ -157,7 +157,9 @@ def _integrator(opts: SimOptions) -> ca.Function:
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton"}
+          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
+          # failures reach the user as IntegrationError, not as CVODES chatter
+          "disable_internal_warnings": True, "show_eval_warnings": False}
     return ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv)
 
 

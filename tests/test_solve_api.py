@@ -20,7 +20,8 @@ def test_methods_are_the_contract():
 
 @pytest.mark.parametrize("kw, key", [
     ({"method": "secant"}, "method"),
-    ({"lam0": 0.0}, "lam0"), ({"lam0": math.nan}, "lam0"), ({"tol": -1.0}, "tol"),
+    ({"lam0": 0.0}, "lam0"), ({"lam0": math.nan}, "lam0"), ({"lam0": 4.5}, "lam0"),
+    ({"tol": -1.0}, "tol"),
     ({"bogus": 1}, "bogus"), ({"max_iter": 0}, "max_iter"), ({"backend": "x"}, "backend"),
 ])
 def test_bad_input_names_the_key(kw, key):
@@ -56,7 +57,8 @@ def test_max_iter_reached():
     ({"x0": 0.0, "lam_min": 1.2}, ["flat branch", "does not move"]),
 ])
 def test_failure_causes(change, words):
-    r = le.solve(EQ3.replace(**change), "newton", lam0=1.5)
+    p = EQ3.replace(**change)
+    r = le.solve(p, "newton", lam0=p.lam_max)
     assert not r.converged
     for w in words:
         assert w in r.message

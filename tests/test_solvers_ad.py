@@ -1,7 +1,5 @@
 """The derivative-based methods (ipopt, shooting, newton with both backends)
 against the closed-form root, against each other, and on their failure causes."""
-import math
-
 import pytest
 
 import linear_engine as le
@@ -29,12 +27,7 @@ def _params():
     for m in METHODS:
         for c in CASES:
             for lam0 in LAM0:
-                marks = []
-                if (m, c, lam0) == ("newton-casadi", "x0=0", 2.0):
-                    marks = [pytest.mark.xfail(reason="newton backend=casadi: rootfinder starts on "
-                                               "the flat branch (dx_max/dlam = 0) and steps to nan",
-                                               strict=False)]
-                yield pytest.param(m, c, lam0, id=f"{m}-{c}-{lam0}", marks=marks)
+                yield pytest.param(m, c, lam0, id=f"{m}-{c}-{lam0}")
 
 
 @pytest.mark.parametrize("mname, case, lam0", list(_params()))
@@ -161,7 +154,3 @@ def test_silent_by_default(capfd, method, kw):
     out, err = capfd.readouterr()
     assert out == "" and err == ""
 
-
-def test_nan_start_never_reaches_the_methods():
-    with pytest.raises(le.ParameterError):
-        le.solve(EQ3, "shooting", math.nan)

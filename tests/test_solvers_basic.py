@@ -118,7 +118,7 @@ def test_heuristic_max_iter_is_named():
                                           ({"lam_min": 1.1}, "lam_min")])
 def test_root_outside_bounds(method, bounds, which):
     p = EQ3.replace(**bounds)
-    r = le.solve(p, method, 1.0)
+    r = le.solve(p, method, min(max(1.0, p.lam_min), p.lam_max))
     assert not r.converged
     assert "root outside bounds" in r.message and which in r.message
     assert _inside(p, r.history) or method == "analytic"

@@ -75,6 +75,9 @@ def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float
         if isinstance(value, bool) or not isinstance(value, numbers.Real) \
                 or not math.isfinite(value) or value <= 0:
             raise ParameterError(key, value, "must be a finite number > 0")
+    if not p.lam_min <= lam0 <= p.lam_max:
+        raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
+                             f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
     valid = [f.name for f in dataclasses.fields(mod.Options)]
     for key in options:
         if key not in valid:

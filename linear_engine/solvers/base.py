@@ -4,6 +4,10 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import casadi as ca
+
+from .. import model
+
 from ..params import EngineParams, ParameterError
 from ..result import Iterate
 from ..xmax import XmaxEvaluator
@@ -80,3 +84,43 @@ def check_positive(name: str, value) -> None:
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value) or value <= 0:
         raise ParameterError(name, value, "must be a finite number > 0")
+
+
+def flat_edge(p) -> tuple[float, float]:
+    """Where the flat branch ends, and the slope of ``x_max`` there.
+
+    The net force at rest at ``x0`` is ``G - lam^2 K``: the piston moves for
+    ``lam < lam_f = sqrt(G / K)``. Just below ``lam_f`` it swings about the
+    equilibrium near ``x0`` with stiffness ``k = -dF/dx``, so
+    ``x_max - x0 ~ 2 F(x0) / k`` and ``dx_max/dlam -> -4 lam_f K / k``:
+    a Newton step from the edge without integrating anything.
+    Returns ``(lam_f, slope)``, or ``(inf, 0)`` if no lam moves the piston.
+    """
+    x = ca.SX.sym("x")
+    g = model.force(p, p.x0, 0.0, 0.0)
+    k_kick = g - model.force(p, p.x0, 0.0, 1.0)
+    if g <= 0 or k_kick <= 0:
+        return math.inf, 0.0
+    lam_f = math.sqrt(g / k_kick)
+    stiff = -float(ca.Function("dF", [x], [ca.jacobian(model.force(p, x, 0.0, lam_f), x)])(p.x0))
+    return lam_f, (-4 * lam_f * k_kick / stiff if stiff > 0 else 0.0)
+
+
+def flat_branch_start(prob: Problem) -> float:
+    """``lam0``, or, if the piston does not move there, a start on the moving branch.
+
+    On the flat branch (``F(x0) <= 0``, i.e. ``lam0 >= lam_f``) ``x_max = x0``
+    and ``dx_max/dlam = 0``: a derivative-based method cannot leave it. Start
+    instead from the Newton step off the edge ``lam_f`` (the slope there is
+    known without integrating, see :func:`flat_edge`), kept inside
+    ``[lam_min, lam_f)``. No stroke is integrated to decide this.
+    """
+    p, lam0 = prob.p, prob.lam0
+    lam_f, d_f = flat_edge(p)
+    if lam0 < lam_f or not math.isfinite(lam_f):
+        return lam0
+    lo = p.lam_min
+    new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else math.nan
+    if not lo < new < lam_f:
+        new = 0.5 * (lo + lam_f) if lo < lam_f else lam0
+    return new

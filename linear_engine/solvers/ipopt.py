@@ -40,8 +40,8 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from .base import Outcome, Problem, check_positive, check_positive_int, record
-from .newton import _flat_edge
+from .base import (Outcome, Problem, check_positive, check_positive_int, flat_branch_start,
+                   record)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -110,22 +110,3 @@ def run(prob: Problem, opts: Options) -> Outcome:
     return Outcome(lam_out, iters, history, failure=failure,
                    info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start})
 
-
-def flat_branch_start(prob: Problem) -> float:
-    """``lam0``, or, if the piston does not move there, a start on the moving branch.
-
-    On the flat branch (``F(x0) <= 0``, i.e. ``lam0 >= lam_f``) ``x_max = x0``
-    and ``dx_max/dlam = 0``: a derivative-based method cannot leave it. Start
-    instead from the Newton step off the edge ``lam_f`` (the slope there is
-    known without integrating, see ``newton._flat_edge``), kept inside
-    ``[lam_min, lam_f)``. No stroke is integrated to decide this.
-    """
-    p, lam0 = prob.p, prob.lam0
-    lam_f, d_f = _flat_edge(p)
-    if lam0 < lam_f or not math.isfinite(lam_f):
-        return lam0
-    lo = p.lam_min
-    new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else math.nan
-    if not lo < new < lam_f:
-        new = 0.5 * (lo + lam_f) if lo < lam_f else lam0
-    return new

@@ -15,11 +15,11 @@ import math
 
 import casadi as ca
 
-from .. import model
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from .base import Outcome, Problem, check_positive_int, record
+from .base import (Outcome, Problem, check_positive_int, flat_branch_start, flat_edge,
+                   record)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -67,7 +67,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
         if s.moves:
             new = lam - r / s.dx_max_dlam if s.dx_max_dlam < 0 else None
         else:
-            lam_f, d_f = _flat_edge(p)
+            lam_f, d_f = flat_edge(p)
             hi = min(hi, lam_f)
             new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else None
         if new is None or not lo < new < hi:
@@ -86,12 +86,13 @@ def _run_casadi(prob: Problem, opts: Options) -> Outcome:
     lam = ca.MX.sym("lam")
     # Scaled residual (x_max - x_s) / x_s; unknown lam is O(1) already.
     resid = ca.Function("r", [lam], [(f(lam) - p.x_s) / p.x_s])
-    rf_opts = {"abstol": prob.tol / p.x_s, "max_iter": opts.max_iter, "error_on_fail": False}
+    rf_opts = {"abstol": prob.tol / p.x_s, "max_iter": opts.max_iter, "error_on_fail": False,
+               "show_eval_warnings": False}
     if opts.plugin == "kinsol":      # without its line search kinsol left lam > 0 (design.md)
         rf_opts["strategy"] = "linesearch"
     start = len(prob.ev.log)
     rf = ca.rootfinder("newton_rf", opts.plugin, resid, rf_opts)
-    sol = float(rf(prob.lam0))
+    sol = float(rf(flat_branch_start(prob)))     # Newton cannot leave the flat branch
     st = rf.stats()
     history: list = []
     for r in prob.ev.log[start:]:
@@ -101,22 +102,3 @@ def _run_casadi(prob: Problem, opts: Options) -> Outcome:
                    f"casadi rootfinder ({opts.plugin}) returned {st.get('return_status', 'failure')}",
                    info={"rootfinder_status": st.get("return_status"), "plugin": opts.plugin})
 
-
-def _flat_edge(p) -> tuple[float, float]:
-    """Where the flat branch ends, and the slope of ``x_max`` there.
-
-    The net force at rest at ``x0`` is ``G - lam^2 K``: the piston moves for
-    ``lam < lam_f = sqrt(G / K)``. Just below ``lam_f`` it swings about the
-    equilibrium near ``x0`` with stiffness ``k = -dF/dx``, so
-    ``x_max - x0 ~ 2 F(x0) / k`` and ``dx_max/dlam -> -4 lam_f K / k``:
-    a Newton step from the edge without integrating anything.
-    Returns ``(lam_f, slope)``, or ``(inf, 0)`` if no lam moves the piston.
-    """
-    x = ca.SX.sym("x")
-    g = model.force(p, p.x0, 0.0, 0.0)
-    k_kick = g - model.force(p, p.x0, 0.0, 1.0)
-    if g <= 0 or k_kick <= 0:
-        return math.inf, 0.0
-    lam_f = math.sqrt(g / k_kick)
-    stiff = -float(ca.Function("dF", [x], [ca.jacobian(model.force(p, x, 0.0, lam_f), x)])(p.x0))
-    return lam_f, (-4 * lam_f * k_kick / stiff if stiff > 0 else 0.0)

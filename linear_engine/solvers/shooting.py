@@ -37,8 +37,7 @@ import numpy as np
 from .. import model
 from ..params import ParameterError
 from ..simulate import SimOptions
-from .base import Outcome, Problem, check_positive_int, record
-from .ipopt import flat_branch_start
+from .base import Outcome, Problem, check_positive_int, flat_branch_start, record
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
