@@ -80,8 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
     def solver_args(sp, lam0_help):
         sp.add_argument("--lam0", default="1.0", metavar="L", help=lam0_help)
         sp.add_argument("--tol", default=None, metavar="T",
-                        help="tolerance on |x_max - x_s|, m (default %(default)s: "
-                             "1e-12 for solve, 1e-10 for compare)")
+                        help="tolerance on |x_max - x_s|, m (default 1e-12)")
 
     sp = sub.add_parser("solve", parents=[common], help="find lam with x_max(lam) = x_s",
                         description="Find the bore scale lam whose stroke turns at x_s.")
@@ -324,11 +323,12 @@ def cmd_solve(args: argparse.Namespace) -> int:
 def cmd_compare(args: argparse.Namespace) -> int:
     """``linear-engine compare``: every method from the same lam0."""
     from .compare import PAPER_LAM, compare
+    from .solvers import DEFAULT_TOL
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
-    c = compare(p, lam0=lam0, tol=1e-10 if tol is None else tol)
+    c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol)
     plot_file = None
     if plot_dir is not None:
         from .plotting import convergence_figure

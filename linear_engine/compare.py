@@ -7,7 +7,7 @@ import math
 from . import reference
 from .params import EngineParams
 from .result import SolveResult
-from .solvers import METHODS, solve
+from .solvers import DEFAULT_TOL, METHODS, solve
 
 __all__ = ["Comparison", "compare", "PAPER_LAM"]
 
@@ -51,7 +51,7 @@ def reference_lam(p: EngineParams) -> float:
         return math.nan
 
 
-def compare(p: EngineParams, lam0: float = 1.0, tol: float = 1e-10,
+def compare(p: EngineParams, lam0: float = 1.0, tol: float = DEFAULT_TOL,
             methods: tuple = METHODS, options: dict | None = None) -> Comparison:
     """Run ``methods`` from the same ``lam0`` with the same ``tol``.
 
