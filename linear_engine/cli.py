@@ -380,7 +380,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
           "iterations not given")
     for name, d in res["presets"].items():
         runs = ", ".join(f"from lam0 = {r['lam0']:g}: lam = {r['lam']:.12g} in "
-                         f"{r['iterations']} iterations" + ("" if r["converged"] else " (NOT converged)")
+                         f"{r['iterations']} iterations"
+                         + ("" if r["converged"] else " (NOT converged)")
                          for r in d["runs"])
         print(f"{name}: closed-form lam* = {d['lam_star']:.12g} "
               f"(bore {d['bore_star_mm']:.6g} mm); heuristic {runs}")

@@ -179,10 +179,11 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
     holds (nan, so not drawn, where a method has none, e.g. collocation's
     inner iterates), except at the final iterate, where it is ``solve``'s
     re-check with :func:`~linear_engine.simulate.simulate`, so that a method
-    that believes it hit ``x_s`` exactly is shown at its true error. Where the closed form does not apply
-    (``c_e > 0``) the reference ``lam`` is that of the converged method with
-    the smallest residual. Values at or below double round-off are drawn on
-    the round-off line (a log axis cannot show 0).
+    that believes it hit ``x_s`` exactly is shown at its true error. Where
+    the closed form does not apply (``c_e > 0``) the reference ``lam`` is
+    that of the converged method with the smallest residual. Values at or
+    below double round-off are drawn on the round-off line (a log axis
+    cannot show 0).
     """
     results: Sequence[SolveResult] = comparison.results
     lam_ref, ref_label = comparison.lam_ref, r"$\lambda^*$ (closed form)"
@@ -279,7 +280,8 @@ def fig2_figure(p: EngineParams, path, fmt: str | None = None,
                      label=f"paper: {PAPER_LAM}")
         ax_l.plot(k, lam, color=_COLORS[2], marker="s", label=r"bore scale $\lambda$")
         _panel_label(ax_x, f"({letters[j]}) initial bore scale {r.lam0:g}: "
-                           f"{r.iterations} iterations" + ("" if r.converged else ", NOT converged"))
+                           f"{r.iterations} iterations"
+                           + ("" if r.converged else ", NOT converged"))
         ax_l.set_xlabel("iteration")
         ax_l.xaxis.get_major_locator().set_params(integer=True)
     axes[0, 0].set_ylabel(r"max $x$ (mm)")
@@ -364,12 +366,13 @@ def stroke_figure(p: EngineParams, sim: SimResult | float, path, fmt: str | None
     t_ms, x_mm = s.t * 1e3, s.x * 1e3
 
     ax_xt.axhline(p.x_s * 1e3, color="0.35", lw=0.8, ls="--", label=r"$x_s$")
-    ax_xt.plot(t_ms, x_mm, color=_COLORS[0])
+    mk = "o" if s.x.size < 2 else None           # a piston at rest is one point
+    ax_xt.plot(t_ms, x_mm, color=_COLORS[0], marker=mk)
     ax_xt.set(xlabel=r"time $t$ (ms)", ylabel=r"position $x$ (mm)")
     ax_xt.legend(loc="lower right")
-    ax_vt.plot(t_ms, s.v, color=_COLORS[1])
+    ax_vt.plot(t_ms, s.v, color=_COLORS[1], marker=mk)
     ax_vt.set(xlabel=r"time $t$ (ms)", ylabel=r"velocity $v$ (m/s)")
-    ax_ph.plot(x_mm, s.v, color=_COLORS[2])
+    ax_ph.plot(x_mm, s.v, color=_COLORS[2], marker=mk)
     ax_ph.axvline(p.x_s * 1e3, color="0.35", lw=0.8, ls="--")
     ax_ph.set(xlabel=r"position $x$ (mm)", ylabel=r"velocity $v$ (m/s)")
     _panel_label(ax_xt, "(a) position")
@@ -378,28 +381,33 @@ def stroke_figure(p: EngineParams, sim: SimResult | float, path, fmt: str | None
 
     x = np.asarray(s.x, dtype=float)
     v = np.asarray(s.v, dtype=float)
-    if x.size > 1:
-        pl = np.broadcast_to(model.pressure_left(p, x), x.shape)
-        pr = np.broadcast_to(model.pressure_kick(p, x), x.shape)
-        ax_p.semilogy(x_mm, pl / 1e5, color=_COLORS[0], label=r"left cylinder $P_l$")
-        ax_p.semilogy(x_mm, pr / 1e5, color=_COLORS[1], ls="--", label=r"kickback $P_r$")
-        terms = model.force_terms(p, x, v, lam)
-        net = np.zeros_like(x)
-        for i, (name, val) in enumerate(terms.items()):
-            val = np.broadcast_to(np.asarray(val, dtype=float), x.shape)
-            net = net + val
-            if np.any(val != 0):
-                ax_f.plot(x_mm, val / 1e3, color=_COLORS[i], ls=_DASHES[i + 1],
-                          label=_TERM_LABELS.get(name, name))
-        ax_f.plot(x_mm, net / 1e3, color="k", lw=1.6, label="net force")
-        ax_f.axhline(0.0, color="0.5", lw=0.5)
+    at_rest = x.size < 2
+    if at_rest:        # no stroke: show the forces that hold the piston, over [x0, x_s] at v = 0
+        x = np.linspace(p.x0, p.x_s, 200)
+        v = np.zeros_like(x)
+    x_mm = x * 1e3
+    pl = np.broadcast_to(model.pressure_left(p, x), x.shape)
+    pr = np.broadcast_to(model.pressure_kick(p, x), x.shape)
+    ax_p.semilogy(x_mm, pl / 1e5, color=_COLORS[0], label=r"left cylinder $P_l$")
+    ax_p.semilogy(x_mm, pr / 1e5, color=_COLORS[1], ls="--", label=r"kickback $P_r$")
+    terms = model.force_terms(p, x, v, lam)
+    net = np.zeros_like(x)
+    for i, (name, val) in enumerate(terms.items()):
+        val = np.broadcast_to(np.asarray(val, dtype=float), x.shape)
+        net = net + val
+        if np.any(val != 0):
+            ax_f.plot(x_mm, val / 1e3, color=_COLORS[i], ls=_DASHES[i + 1],
+                      label=_TERM_LABELS.get(name, name))
+    ax_f.plot(x_mm, net / 1e3, color="k", lw=1.6, label="net force")
+    ax_f.axhline(0.0, color="0.5", lw=0.5)
     ax_p.set(xlabel=r"position $x$ (mm)", ylabel="pressure (bar)")
     _plain_log_ticks(ax_p.yaxis)
     ax_f.set(xlabel=r"position $x$ (mm)", ylabel="force along +x (kN)")
     ax_p.legend(loc="upper center")
-    ax_f.legend(loc="upper right", ncols=2)
+    ax_f.legend(loc="lower left" if at_rest else "upper right", ncols=2)
     _panel_label(ax_p, "(d) cylinder pressures")
-    _panel_label(ax_f, rf"(e) force terms at $\lambda$ = {lam:.6g}")
+    _panel_label(ax_f, rf"(e) force terms at $\lambda$ = {lam:.6g}"
+                       + (r", at rest ($v$ = 0)" if at_rest else ""))
     moves = "" if s.moves else " (the piston does not move: net force at x0 <= 0)"
     fig.suptitle(rf"one stroke at $\lambda$ = {lam:.6g}: $x_{{max}}$ = {s.x_max * 1e3:.4f} mm, "
                  rf"$t_{{turn}}$ = {s.t_turn * 1e3:.3f} ms{moves}", fontsize=8)

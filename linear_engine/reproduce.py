@@ -17,7 +17,7 @@ from pathlib import Path
 from . import plotting, reference
 from .compare import PAPER_LAM
 from .params import EngineParams
-from .solvers import DEFAULT_TOL, solve
+from .solvers import DEFAULT_TOL, options_of, solve
 
 __all__ = ["reproduce", "PRESETS", "LAM0S"]
 
@@ -49,7 +49,8 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
         ``b_l``); ``presets``: per preset ``reading``, ``lam_star``,
         ``lam_bound``, ``bore_star_mm`` and ``runs`` (one per start: ``lam0``,
         ``lam``, ``bore_mm``, ``x_max``, ``residual``, ``iterations``,
-        ``n_sim``, ``converged``, ``s0``); ``lam_star_xm`` (extremes of the
+        ``n_sim``, ``converged``, ``message``); ``s0`` (the heuristic's initial
+        step); ``lam_star_xm`` (extremes of the
         curves); ``paths`` (figure and report paths, as str);
         ``all_converged``.
     """
@@ -76,7 +77,7 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
             "runs": [{"lam0": r.lam0, "lam": r.lam, "bore_mm": r.lam * p.b_l * 1e3,
                       "x_max": r.x_max, "residual": r.residual, "iterations": r.iterations,
                       "n_sim": r.n_sim, "converged": r.converged,
-                      "s0": r.info.get("s0"), "message": r.message} for r in runs],
+                      "message": r.message} for r in runs],
         }
     eq3, bdc = (EngineParams.from_preset(n) for n in PRESETS)
     paths["lam_star_xm"] = str(plotting.lam_star_figure(out / "lam_star_xm", fmt, eq3, bdc))
@@ -91,6 +92,7 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
     }
     result = {
         "out_dir": str(out), "format": plotting.figure_path("f", fmt)[1], "tol": tol,
+        "s0": options_of("heuristic")().s0,
         "paper": {"lam": PAPER_LAM, "bore_m": PAPER_LAM * b_l, "b_l": b_l},
         "presets": presets, "lam_star_xm": xm_stats, "paths": paths,
         "all_converged": all(r["converged"] for v in presets.values() for r in v["runs"]),
@@ -115,7 +117,7 @@ def _figure_link(path: str, out: Path, alt: str) -> str:
 def _report(res: dict, out: Path) -> str:
     paper, presets, tol = res["paper"], res["presets"], res["tol"]
     starts = [r["lam0"] for r in next(iter(presets.values()))["runs"]]
-    s0 = next(iter(presets.values()))["runs"][0]["s0"]
+    s0 = res["s0"]
     L = ["# The paper against this project", "",
          "Tulus, Syahril & Ariffin, *Numerical Algorithm Development for Optimizing the Engine "
          "Stroke of Linear Generators*: the kickback bore scale `lam = b_r / b_l` found by the "

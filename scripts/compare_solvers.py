@@ -24,7 +24,9 @@ preset = sys.argv[2] if len(sys.argv) > 2 else "paper-eq3"
 
 p = le.EngineParams.from_preset(preset)       # or le.EngineParams.from_toml("my.toml")
 # p = p.replace(f_f=50.0)                     # e.g. add friction
-c = compare(p, lam0=1.0, tol=1e-10)           # options={"heuristic": {"s0": 0.25}} per method
+# tol defaults to 1e-12 m, as in the command; per-method options as
+# options={"heuristic": {"s0": 0.25}}
+c = compare(p, lam0=1.0)
 
 print(f"{preset}: closed-form lam* = {c.lam_ref:.13f}")
 print(f"{'method':<12} {'lam':>16} {'|x_max - x_s| m':>16} {'iter':>5} {'n_sim':>6} converged")
