@@ -135,6 +135,14 @@ def parse_float(key: str, text: str, rule: str = "must be a number") -> float:
         raise ParameterError(key, text, rule) from None
 
 
+def split_item(flag: str, item: str, example: str) -> tuple[str, str]:
+    """``"KEY=VALUE"`` -> ``(KEY, VALUE)``, or a ParameterError naming ``flag``."""
+    key, sep, text = item.partition("=")
+    if not sep or not key.strip():
+        raise ParameterError(flag, item, f"must have the form KEY=VALUE, e.g. {example}")
+    return key.strip(), text.strip()
+
+
 def parse_set_items(items: Sequence[str]) -> dict[str, float]:
     """``["KEY=VALUE", ...]`` -> ``{KEY: float(VALUE)}``; later items win.
 
@@ -147,10 +155,7 @@ def parse_set_items(items: Sequence[str]) -> dict[str, float]:
     valid = EngineParams.keys()
     out: dict[str, float] = {}
     for item in items:
-        key, sep, text = item.partition("=")
-        key, text = key.strip(), text.strip()
-        if not sep or not key:
-            raise ParameterError("--set", item, "must have the form KEY=VALUE, e.g. x_m=0.03")
+        key, text = split_item("--set", item, "x_m=0.03")
         if key not in valid:
             raise ParameterError(key, text, f"unknown key; valid keys: {', '.join(valid)}")
         out[key] = parse_float(key, text)
@@ -274,10 +279,7 @@ def _parse_options(items: Sequence[str]) -> dict[str, Any]:
     """``["KEY=VALUE"]`` -> options; values become int, float, bool or stay text."""
     out: dict[str, Any] = {}
     for item in items:
-        key, sep, text = item.partition("=")
-        key, text = key.strip(), text.strip()
-        if not sep or not key:
-            raise ParameterError("--option", item, "must have the form KEY=VALUE, e.g. max_iter=20")
+        key, text = split_item("--option", item, "max_iter=20")
         value: Any = text
         if text.lower() in ("true", "false"):
             value = text.lower() == "true"
