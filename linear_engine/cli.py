@@ -44,13 +44,16 @@ def _print_error(message: str) -> None:
     print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
 
 
-def _common_parser() -> argparse.ArgumentParser:
-    """The options every subcommand shares (a parent parser)."""
+def _common_parser(preset_default: str | None = DEFAULT_PRESET) -> argparse.ArgumentParser:
+    """The options every subcommand shares (a parent parser).
+
+    ``preset_default=None`` (for ``reproduce``) means every preset.
+    """
     common = argparse.ArgumentParser(add_help=False)
     g = common.add_argument_group("parameters and output")
-    g.add_argument("--preset", default=DEFAULT_PRESET, metavar="NAME",
+    g.add_argument("--preset", default=preset_default, metavar="NAME",
                    help=f"base parameter set, one of {', '.join(PRESETS)} "
-                        f"(default {DEFAULT_PRESET})")
+                        f"(default {preset_default or 'all'})")
     g.add_argument("--params", metavar="FILE",
                    help="flat TOML file of key = value lines over the preset")
     g.add_argument("--set", dest="set_items", action="append", default=[], metavar="KEY=VALUE",
@@ -101,16 +104,16 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "format of --plot (default png)")
     sp.set_defaults(func=cmd_compare)
 
-    sp = sub.add_parser("reproduce", help="the paper's figures and a report against it",
+    sp = sub.add_parser("reproduce", parents=[_common_parser(preset_default=None)],
+                        help="the paper's figures and a report against it",
                         description="Regenerate the paper's Figs. 2 (a, b) and 3 for both "
-                                    "presets (paper-eq3, paper-bdc), the lam*(x_m) figure, and "
-                                    "report.md setting the paper's numbers against this "
-                                    "project's. Always runs both presets.")
+                                    "presets (paper-eq3, paper-bdc; --preset runs one), the "
+                                    "lam*(x_m) figure, and report.md setting the paper's "
+                                    "numbers against this project's. --params and --set "
+                                    "apply over every preset.")
     sp.add_argument("--out", required=True, metavar="DIR",
                     help="output folder (created if missing; must be writable)")
     format_arg(sp, "figure format (default png)")
-    sp.add_argument("--json", action="store_true",
-                    help="print one JSON document on stdout instead of a summary")
     sp.set_defaults(func=cmd_reproduce)
     return parser
 
@@ -373,7 +376,8 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     from .reproduce import reproduce
 
     out = writable_folder("--out", args.out)
-    res = reproduce(out, args.fmt)
+    res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
+                    params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
         print(json.dumps(_jsonable(res), allow_nan=False))
         return EXIT_OK if res["all_converged"] else EXIT_FAILED

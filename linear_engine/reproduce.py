@@ -16,7 +16,7 @@ from pathlib import Path
 
 from . import plotting, reference
 from .compare import PAPER_LAM
-from .params import EngineParams
+from .params import EngineParams, ParameterError
 from .solvers import DEFAULT_TOL, options_of, solve
 
 __all__ = ["reproduce", "PRESETS", "LAM0S"]
@@ -28,8 +28,9 @@ PRESETS = {"paper-eq3": "Eq. 3 as printed (p_l at x = 0)",
 LAM0S = (1.0, 2.0)
 
 
-def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFAULT_TOL
-              ) -> dict:
+def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFAULT_TOL,
+              names: tuple | None = None, params_file: str | None = None,
+              changes: dict | None = None) -> dict:
     """Write the paper's figures for both presets and ``report.md`` into ``out_dir``.
 
     Parameters
@@ -41,6 +42,11 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
     tol : float
         Stopping tolerance of the heuristic on ``|x_max - x_s|``, m (the
         paper gives no stopping rule).
+    names : tuple of str, optional
+        The presets to run (default both, ``paper-eq3`` and ``paper-bdc``).
+    params_file, changes : optional
+        A flat TOML file and ``{key: value}`` overrides applied over every
+        preset (and to the ``lam*(x_m)`` curves), as ``--params``/``--set``.
 
     Returns
     -------
@@ -59,8 +65,17 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
     paths: dict[str, str] = {}
     presets: dict[str, dict] = {}
     b_l = None
-    for name, reading in PRESETS.items():
+    def params(name):
         p = EngineParams.from_preset(name)
+        if params_file is not None:
+            p = EngineParams.from_toml(params_file, base=p)
+        return p.replace(**changes) if changes else p
+
+    for name in names or tuple(PRESETS):
+        if name not in PRESETS:
+            raise ParameterError("preset", name, f"must be one of {', '.join(PRESETS)}")
+        reading = PRESETS[name]
+        p = params(name)
         b_l = p.b_l if b_l is None else b_l
         runs = [solve(p, "heuristic", lam0=l0, tol=tol) for l0 in LAM0S]
         lam_star = reference.lam_star(p)
@@ -79,7 +94,7 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
                       "n_sim": r.n_sim, "converged": r.converged,
                       "message": r.message} for r in runs],
         }
-    eq3, bdc = (EngineParams.from_preset(n) for n in PRESETS)
+    eq3, bdc = (params(n) for n in PRESETS)
     paths["lam_star_xm"] = str(plotting.lam_star_figure(out / "lam_star_xm", fmt, eq3, bdc))
     curves = plotting.lam_star_curves(eq3, bdc)
     cr = (curves["x_m"] + eq3.x_s) / (curves["x_m"] - eq3.x_s)

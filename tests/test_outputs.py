@@ -354,3 +354,15 @@ def test_scripts_have_a_docstring():
     for name in ("compare_solvers.py", "reproduce_paper.py"):
         text = (SCRIPTS / name).read_text(encoding="utf-8")
         assert text.startswith('"""'), name
+
+
+def test_reproduce_takes_the_shared_parameter_options(tmp_path, capsys):
+    from linear_engine.cli import main
+    code = main(["reproduce", "--out", str(tmp_path), "--preset", "paper-bdc",
+                 "--set", "q_in=20", "--json"])
+    doc = json.loads(capsys.readouterr().out)
+    assert code == 0 and list(doc["presets"]) == ["paper-bdc"]
+    p = le.EngineParams.from_preset("paper-bdc").replace(q_in=20.0)
+    assert doc["presets"]["paper-bdc"]["lam_star"] == pytest.approx(reference.lam_star(p),
+                                                                     rel=1e-14)
+    assert not (tmp_path / "fig2_paper-eq3.png").exists()
