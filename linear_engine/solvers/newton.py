@@ -1,5 +1,6 @@
 """Newton on ``r(lam) = x_max(lam) - x_s`` with the derivative from the
-stroke's sensitivity equations (no finite differences).
+stroke's sensitivity equations (no finite differences), stepping in
+``mu = lam^2`` (the variable the force is linear in).
 
 ``x_max`` falls strictly with ``lam`` where the piston moves, so every
 iterate tells on which side the root lies: the iterates keep a bracket
@@ -65,11 +66,11 @@ def run(prob: Problem, opts: Options) -> Outcome:
         # x_max falls with lam: r > 0 puts the root above lam.
         lo, hi = (lam, hi) if r > 0 else (lo, lam)
         if s.moves:
-            new = lam - r / s.dx_max_dlam if s.dx_max_dlam < 0 else None
+            new = _step_in_mu(lam, r, s.dx_max_dlam)
         else:
             lam_f, d_f = flat_edge(p)
             hi = min(hi, lam_f)
-            new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else None
+            new = _step_in_mu(lam_f, p.x0 - p.x_s, d_f)
         if new is None or not lo < new < hi:
             new = 0.5 * (lo + hi)
         if hi <= lo or new == lam:          # the bracket collapsed onto a bound
@@ -78,6 +79,20 @@ def run(prob: Problem, opts: Options) -> Outcome:
         lam = new
     return Outcome(lam, opts.max_iter, history,
                    failure=f"max_iter = {opts.max_iter} reached with |x_max - x_s| = {abs(r):.3g} m")
+
+
+def _step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:
+    """The Newton step taken in ``mu = lam^2``, returned as ``lam``.
+
+    The kickback force is linear in ``lam^2``, so ``x_max`` is nearer linear
+    in ``mu`` than in ``lam``: from ``lam0 = 1`` on paper-bdc the step in
+    ``lam`` only halved the error, the step in ``mu`` saved a stroke.
+    ``dr/dmu = dr/dlam / (2 lam)``. None when there is no usable step.
+    """
+    if not dr_dlam < 0:
+        return None
+    mu = lam ** 2 - r * 2 * lam / dr_dlam
+    return math.sqrt(mu) if mu > 0 else None
 
 
 def _run_casadi(prob: Problem, opts: Options) -> Outcome:

@@ -1,0 +1,96 @@
+"""The benchmark scripts keep working: each runs with --quick in a subprocess,
+exits 0, and writes the JSON (and figures) its readers rely on."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+import linear_engine as le
+
+BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
+
+pytestmark = pytest.mark.slow      # ~15 s together
+
+
+def run(script, out, *extra):
+    proc = subprocess.run([sys.executable, str(BENCH / script), "--quick", "--out", str(out),
+                           *extra], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-4000:]
+    return proc.stdout
+
+
+def load(out, name):
+    return json.loads((out / name).read_text())
+
+
+def check_convergence(out):
+    d = load(out, "convergence.json")
+    assert {"benchmark", "quick", "tol", "fit", "machine", "methods", "iterated", "cases",
+            "runs", "orders", "orders_all_cases", "figures", "all_converged"} <= d.keys()
+    assert d["methods"] == list(le.METHODS)
+    assert d["all_converged"]
+    assert {r["method"] for r in d["runs"]} == set(d["iterated"]) | {"analytic"}
+    for r in d["runs"]:
+        if r["method"] == "analytic":
+            continue
+        assert {"case", "lam0", "lam_error", "x_error", "n_sim_at", "order", "order_R",
+                "n_sim", "iterations"} <= r.keys()
+        assert len(r["lam_error"]) == len(r["x_error"]) == len(r["lam_iterates"]) >= 1
+        assert r["final_lam_error"] <= 1e-10
+    # Newton's measured order is superlinear (few pre-asymptotic pairs in
+    # quick mode can read above 2; the full run reports the measured value).
+    assert d["orders_all_cases"]["newton"]["order"]["order"] > 1.5
+    for path in d["figures"].values():
+        assert Path(path).stat().st_size > 0
+
+
+def check_speed(out):
+    d = load(out, "speed.json")
+    assert {"benchmark", "quick", "repeats", "machine", "full_solve", "one_evaluation",
+            "newton_n_sim", "targets", "all_meet_lam_goal", "peak_memory_mib"} <= d.keys()
+    assert d["peak_memory_mib"] > 0
+    assert d["all_meet_lam_goal"]
+    for case, rows in d["full_solve"].items():
+        assert rows["scipy"]["ratio"] == pytest.approx(1.0)
+        assert {r["method"] for r in rows.values()} == set(le.METHODS)
+        for r in rows.values():
+            assert {"median_s", "min_s", "max_s", "ratio", "lam_error", "n_sim"} <= r.keys()
+            assert 0 < r["min_s"] <= r["median_s"] <= r["max_s"]
+    for case, rows in d["one_evaluation"].items():
+        assert {"x_max_scipy (no derivative)", "simulate (with derivative)",
+                "simulate without sensitivities"} <= rows.keys()
+        for r in rows.values():
+            assert abs(r["x_max_minus_simulate"]) < 1e-12
+    assert [t["status"] in ("PASS", "MISS") for t in d["targets"]] == [True] * 3
+
+
+def check_discretization(out):
+    d = load(out, "discretization.json")
+    assert {"benchmark", "quick", "machine", "n_mesh", "degrees", "cases", "series", "fit",
+            "figure", "all_solved"} <= d.keys()
+    assert d["all_solved"]
+    for case, series in d["series"].items():
+        for s in series:
+            assert len(s["lam_error"]) == len(d["n_mesh"])
+            # Radau IIA: order 2d - 1; the fit must see it.
+            assert abs(s["observed"]["order"] - s["expected"]) < 0.5
+    assert Path(d["figure"]).stat().st_size > 0
+
+
+CHECKS = {"convergence.py": check_convergence, "speed.py": check_speed,
+          "discretization.py": check_discretization}
+
+
+@pytest.mark.parametrize("script", list(CHECKS))
+def test_script_quick(script, tmp_path):
+    run(script, tmp_path)
+    CHECKS[script](tmp_path)
+
+
+def test_run_all_quick(tmp_path):
+    stdout = run("run_all.py", tmp_path)
+    assert "FAILED" not in stdout
+    for check in CHECKS.values():
+        check(tmp_path)
