@@ -11,12 +11,10 @@ defaults (which solve a second, refined mesh for the error estimate) and,
 as an extra row, without that estimate. The baseline is method ``scipy``
 (solve_ivp DOP853 with an event, brentq).
 
-One evaluation, at ``lam = lam*``: ``le.simulate`` (it always integrates the
-sensitivity equations, so it always returns ``dx_max/dlam``), the same with
-the warm start ``t_guess`` that solvers pass, the same algorithm with the
-sensitivity equations removed (``simulate``'s integrator swapped, in this
-process only, for one whose two sensitivity states have a zero right-hand
-side: the cost of x_max alone), and the closed form; the baseline is
+One evaluation, at ``lam = lam*``: ``le.simulate`` with ``dx_max/dlam``, the
+same with the warm start ``t_guess`` that solvers pass, the same with
+``SimOptions(sensitivities=False)`` (the cost of x_max alone), and the
+closed form; the baseline is
 ``x_max_scipy`` (one DOP853 event solve, no derivative).
 
 Timing: after a warm-up (every task twice: CasADi functions built, caches
@@ -33,7 +31,6 @@ Writes ``speed.json`` into ``--out``.
 """
 from __future__ import annotations
 
-import contextlib
 import functools
 import gc
 import resource
@@ -41,12 +38,10 @@ import statistics
 import sys
 import time
 
-import casadi as ca
 import numpy as np
 
 import _common as C
 import linear_engine as le
-from linear_engine import model
 from linear_engine.solvers.scipy_baseline import x_max_scipy
 
 LAM_GOAL = 1e-10          # |lam - lam*| every full solve must reach
@@ -55,37 +50,11 @@ TARGET_EVAL = 0.5         # simulate (with derivative) / x_max_scipy
 TARGET_NSIM = 5           # Newton strokes from lam0 = 1 and 2
 
 
-# -- simulate without the sensitivity equations ------------------------------------
-@functools.lru_cache(maxsize=8)
-def _integrator_without_sensitivities(opts: le.SimOptions) -> ca.Function:
-    """``simulate``'s stroke integrator (same scaling, grid, options) with zero sensitivities."""
-    P, pvec = model.symbolic_params()
-    lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
-    y = ca.SX.sym("y", 4)
-    x, v = P.x_m * y[0], P.x_m * y[1] / T
-    ode = ca.vertcat(y[1], T ** 2 * model.force(P, x, v, lam) / (P.m_s * P.x_m), 0, 0)
-    dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": ode, "quad": T * P.c_e * v ** 2}
-    grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
-    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
-          "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton"}
-    return ca.integrator("stroke_no_sens", "cvodes", dae, 0.0, grid, cv)
-
-
-@contextlib.contextmanager
-def without_sensitivities():
-    mod = C.sim_module()
-    orig = mod._integrator
-    mod._integrator = _integrator_without_sensitivities
-    try:
-        yield
-    finally:
-        mod._integrator = orig
-
-
 def simulate_no_sens(p, lam):
-    with without_sensitivities():
-        return le.simulate(p, lam)
+    return le.simulate(p, lam, options=NO_SENS)
+
+
+NO_SENS = le.SimOptions(sensitivities=False)
 
 
 # -- timing -----------------------------------------------------------------------------

@@ -54,8 +54,8 @@ class SimOptions:
     rtol, atol : float
         CVODES relative and absolute tolerances on the scaled state
         (position in units of ``x_m``), dimensionless. The defaults put
-        ``x_max`` within 2e-14 m of the closed form on the presets, at
-        7% more time than 1e-12 / 1e-13 (which gave 2.5e-13 m).
+        ``x_max`` within 1.1e-13 m of the closed form on the presets
+        (rtol 1e-13: 1.6e-14 m at 19% more time).
     method : {"adams", "bdf"}
         Linear multistep method. Adams with functional iteration measured
         3x faster than BDF/Newton on this non-stiff problem.
@@ -64,13 +64,17 @@ class SimOptions:
         on this grid and the trajectory is returned on it.
     max_num_steps : int
         CVODES step limit per chunk.
+    sensitivities : bool
+        Integrate the sensitivity equations (``dx_max_dlam``); without them
+        a stroke measured ~20% faster and ``dx_max_dlam`` is nan.
     """
 
-    rtol: float = 1e-13
+    rtol: float = 1e-12
     atol: float = 1e-14
     method: str = "adams"
     n_grid: int = 64
     max_num_steps: int = 100000
+    sensitivities: bool = True
 
     def __post_init__(self):
         from .params import ParameterError
@@ -141,12 +145,14 @@ class SimResult:
 # every component is O(1) and the horizon T is a parameter.
 
 @functools.lru_cache(maxsize=8)
-def _integrator(opts: SimOptions) -> ca.Function:
+def _integrator(opts: SimOptions):
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
     f = ca.vertcat(z[1], model.force(P, z[0], z[1], lam) / P.m_s)
     ds = ca.jtimes(f, z, s) + ca.jacobian(f, lam)              # sensitivity equations
+    if not opts.sensitivities:
+        ds = ca.SX.zeros(2)
     y = ca.SX.sym("y", 4)
     unscale = ca.vertcat(P.x_m, P.x_m / T)
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
@@ -160,7 +166,18 @@ def _integrator(opts: SimOptions) -> ca.Function:
           "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
           # failures reach the user as IntegrationError, not as CVODES chatter
           "disable_internal_warnings": True, "show_eval_warnings": False}
-    return ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv)
+    # The physical rhs of the sensitivity Sv' at a state, for the Taylor step.
+    dsv = ca.Function("dsv", [z, s, lam, pvec], [ds[1]])
+    # One integrator with the output grid (bracketing, trajectory), one with
+    # the end point only (the short Newton steps: half the call's overhead).
+    return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
+            ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), dsv, grid)
+
+
+@functools.lru_cache(maxsize=64)
+def _values(p: EngineParams) -> list:
+    """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
+    return [getattr(p, k) for k in EngineParams.keys()]
 
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
@@ -171,30 +188,31 @@ class _Stroke:
 
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
-        self.pv = list(p.to_dict().values())
-        self.I = _integrator(opts)
+        self.pv = _values(p)
+        self.I, self.I_end, self.dsv, self.frac = _integrator(opts)
         self.calls = 0
 
     def accel(self, x, v):
         return float(model.force(self.p, x, v, self.lam)) / self.p.m_s
 
-    def run(self, w0: np.ndarray, T: float):
+    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
         """Integrate from physical ``w0 = [x, v, Sx, Sv]`` over ``T`` seconds.
 
-        Returns times (n_grid,), states (4, n_grid) and cumulative energy (n_grid,).
+        Returns times (n_grid,), states (4, n_grid) and cumulative energy
+        (n_grid,) on the output grid, or at the end only (``end_only``).
         """
         xm = self.p.x_m
         sc = np.array([xm, xm / T, xm, xm / T])
         self.calls += 1
         try:
-            r = self.I(x0=w0 / sc, p=[self.lam, T] + self.pv)
+            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=[self.lam, T] + self.pv)
         except RuntimeError as exc:
             m = _CV_FLAG.search(str(exc))
             raise IntegrationError(self.lam, m.group(0) if m else str(exc).splitlines()[-1]) from None
         w = np.array(r["xf"]) * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
-        return T * np.linspace(0.0, 1.0, self.opts.n_grid + 1)[1:], w, np.array(r["qf"]).ravel()
+        return (T if end_only else T * self.frac), w, np.array(r["qf"]).ravel()
 
 
 def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> float:
@@ -214,10 +232,18 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
 
 def _hermite_root(h, v0, a0, v1, a1):
     """Root in (0, h) of the cubic Hermite interpolant of v (v0 > 0 >= v1)."""
-    c = np.array([2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1),
-                  h * a0, v0])           # in s = t/h, highest power first
-    roots = [r.real for r in np.roots(c) if abs(r.imag) < 1e-9 and 0.0 <= r.real <= 1.0]
-    s = min(roots) if roots else v0 / (v0 - v1)
+    c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
+    c1 = h * a0                     # v(s h) = c3 s^3 + c2 s^2 + c1 s + v0, s in [0, 1]
+    lo, hi, s = 0.0, 1.0, v0 / (v0 - v1)
+    for _ in range(60):             # Newton kept inside the sign-change bracket
+        f = ((c3 * s + c2) * s + c1) * s + v0
+        lo, hi = (s, hi) if f > 0 else (lo, s)
+        df = (3 * c3 * s + 2 * c2) * s + c1
+        step = s - f / df if df != 0 else -1.0
+        s_new = step if lo < step < hi else 0.5 * (lo + hi)
+        if abs(s_new - s) <= 1e-15:
+            break
+        s = s_new
     return s * h
 
 
@@ -260,7 +286,7 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     N = opts.n_grid
     w_start = np.array([p.x0, 0.0, 0.0, 0.0])
     # Horizon of the first chunk: the guess, or twice a free-flight time.
-    T0 = 1.25 * t_guess if t_guess and t_guess > 0 else 2 * math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0)
+    T0 = 1.15 * t_guess if t_guess and t_guess > 0 else 2 * math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0)
     for _attempt in range(8):
         ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros(1)]
         t_off, e_off, w0, T = 0.0, 0.0, w_start, T0
@@ -291,15 +317,18 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
     last = math.inf
     for _newton in range(100):
-        _, wd, ed = st.run(wk, d)
+        _, wd, ed = st.run(wk, d, end_only=True)
         x, v, sx, sv = wd[:, -1]
         a = st.accel(x, v)
         delta = -v / a if a < 0 else math.inf
-        # Converge to round-off: near a stiff wall Sx changes fast, so even
-        # the second-order term of Sx(T + delta) matters at delta/T ~ 1e-7.
-        if abs(delta) <= 1e-13 * (tk + d) or (abs(delta) <= 1e-9 * (tk + d)
-                                               and abs(delta) >= 0.5 * last):
-            break
+        # Finish with a second-order Taylor step to v = 0 once its terms are
+        # small; near a stiff wall Sx changes fast, so require that of the
+        # Sx term too, else iterate on (to round-off at worst).
+        if abs(delta) <= 1e-6 * (tk + d):
+            dsv = float(st.dsv([x, v], [sx, sv], lam, st.pv))
+            if abs(dsv) * delta ** 2 <= 1e-8 * abs(sx) or abs(delta) <= 1e-13 * (tk + d) \
+                    or abs(delta) >= 0.5 * last:
+                break
         last = abs(delta)
         lo, hi = (d, hi) if v > 0 else (lo, d)
         d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
@@ -307,8 +336,8 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         raise IntegrationError(lam, "Newton on the turning time did not converge")
     t_turn = tk + d + delta
     x_max = x + v * delta + 0.5 * a * delta ** 2
-    # At v = 0: dT/dlam = -Sv / a, and dx_max/dlam = Sx + v dT/dlam.
-    dx = sx - v * sv / a
+    # At the turn dx_max/dlam = Sx(t_turn) (v = 0 there): Sx' = Sv, Sv' = dsv.
+    dx = sx + sv * delta + 0.5 * dsv * delta ** 2 if opts.sensitivities else math.nan
     keep = t < tk + d + delta
     return SimResult(lam, float(x_max), float(t_turn), float(dx), float(ek + ed[-1]), True,
                      np.append(t[keep], t_turn), np.append(w[0, keep], x_max),

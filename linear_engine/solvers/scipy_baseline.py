@@ -1,8 +1,8 @@
 """Method ``"scipy"``: what a user would write by hand with SciPy alone.
 
 ``x_max(lam)`` comes from :func:`scipy.integrate.solve_ivp` (DOP853) with a
-terminal event on ``v = 0`` falling through zero, the force from
-:func:`linear_engine.reference.force` (NumPy, the generator load ``-c_e v``
+terminal event on ``v = 0`` falling through zero, the force of
+Eq. 3 written out in scalar Python (the generator load ``-c_e v``
 included, so ``c_e > 0`` works here); the root of ``x_max(lam) - x_s`` on
 ``[lam_min, lam_max]`` comes from :func:`scipy.optimize.brentq`. Nothing here
 uses CasADi: it is the baseline the CasADi methods are compared against
@@ -60,11 +60,21 @@ def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
     atol_v = atol_x * v_scale / p.x_m
     m_s = p.m_s
 
+    # The right-hand side as a user would write it: scalar math on constants
+    # computed once (reference.force validates its input on every call,
+    # which measured ~30% of a stroke's time).
+    A, n, xm = p.area, p.n, p.x_m
+    c_left = A * p.p_l * (xm + p.p_l_at) ** n
+    c_kick = lam ** 2 * A * p.p_r * (xm - p.p_r_at) ** n
+    c_heat = p.q_in * (n - 1) * (xm - p.x_s) ** (n - 1)
+    f_f, c_e = p.f_f, p.c_e
+
     def rhs(t, z):
-        try:
-            return (z[1], reference.force(p, z[0], lam, z[1]) / m_s)
-        except ValueError:                    # a trial stage beyond a head
-            raise _HeadCrash from None
+        x, v = z
+        if not -xm < x < xm:                  # a trial stage beyond a head
+            raise _HeadCrash
+        force = (c_left + c_heat) / (xm + x) ** n - c_kick / (xm - x) ** n - f_f - c_e * v
+        return (v, force / m_s)
 
     def turn(t, z):
         return z[1]
