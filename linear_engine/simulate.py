@@ -230,6 +230,29 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
     return math.sqrt(2 * p.m_s * d * fe / (f0 * s)) + math.sqrt(2 * p.m_s * d * f0 / (fe * s))
 
 
+def _t_estimate(p: EngineParams, lam: float) -> float:
+    """A rough stroke time, s, for the first chunk's horizon (load ignored).
+
+    The work ``W(x) = int F dx`` by the trapezoid rule on a grid dense near
+    the kickback head, its first root ``x_e``, then ``t = int dx / v`` with
+    ``v = sqrt(2 W / m_s)`` after ``x = x0 + (x_e - x0)(1 - cos th) / 2``,
+    which removes the ``1/sqrt`` ends. Measured within a few % of the stroke
+    time; the answer does not depend on it, only the cost.
+    """
+    u = np.linspace(0.0, 1.0, 257)
+    x = p.x0 + (p.x_m - p.x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
+    f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
+    w = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(x))))
+    j = int(np.argmax(w[1:] <= 0)) + 1
+    if w[j] > 0:
+        return math.nan
+    x_e = x[j - 1] + (x[j] - x[j - 1]) * w[j - 1] / (w[j - 1] - w[j])
+    th = (np.arange(32) + 0.5) * math.pi / 32
+    xs = p.x0 + (x_e - p.x0) * (1 - np.cos(th)) / 2
+    ws = np.maximum(np.interp(xs, x, w), 1e-300)
+    return float(np.sum((x_e - p.x0) / 2 * np.sin(th) / np.sqrt(2 * ws / p.m_s)) * math.pi / 32)
+
+
 def _hermite_root(h, v0, a0, v1, a1):
     """Root in (0, h) of the cubic Hermite interpolant of v (v0 > 0 >= v1)."""
     c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
@@ -285,8 +308,12 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     st = _Stroke(p, lam, opts)
     N = opts.n_grid
     w_start = np.array([p.x0, 0.0, 0.0, 0.0])
-    # Horizon of the first chunk: the guess, or twice a free-flight time.
-    T0 = 1.15 * t_guess if t_guess and t_guess > 0 else 2 * math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0)
+    # Horizon of the first chunk: a little beyond the guess, or the estimate.
+    if not (t_guess and t_guess > 0):
+        t_guess = _t_estimate(p, lam)
+        if not math.isfinite(t_guess) or t_guess <= 0:
+            t_guess = math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0)    # a free flight
+    T0 = 1.15 * t_guess
     for _attempt in range(8):
         ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros(1)]
         t_off, e_off, w0, T = 0.0, 0.0, w_start, T0
