@@ -104,6 +104,38 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "format of --plot (default png)")
     sp.set_defaults(func=cmd_compare)
 
+    sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
+                        description="Solve for lam at every point of a grid of parameter values "
+                                    "(the full product of the --grid items, the last fastest), "
+                                    "in parallel, into a CSV written row by row (resumable).")
+    sp.add_argument("--grid", dest="grid", action="append", default=[], required=True,
+                    metavar="KEY=START:STOP:NUM",
+                    help="a swept parameter: NUM values from START to STOP (linspace), or "
+                         "KEY=V1,V2,... (repeatable, one per key)")
+    sp.add_argument("--method", default="newton", metavar="M",
+                    help="one of " + ", ".join(_methods()) + " (default newton)")
+    solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
+                    "start from a neighbour's lam)")
+    sp.add_argument("--option", dest="options", action="append", default=[],
+                    metavar="KEY=VALUE", help="an option of the method (repeatable)")
+    sp.add_argument("--out", required=True, metavar="FILE.csv",
+                    help="the CSV: one row per point, appended as each point finishes")
+    sp.add_argument("--resume", action="store_true",
+                    help="keep the rows already in --out (of the same sweep) and compute the rest")
+    sp.add_argument("--workers", default=None, metavar="N",
+                    help="local processes (default: every local core; 1: no pool)")
+    sp.add_argument("--backend", default="local", choices=("local", "dask"),
+                    help="local processes, or a dask.distributed cluster (default local)")
+    sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                    help="the dask scheduler, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also draw maps of lam* (and of the power when c_e > 0) over the "
+                         "first two swept parameters into DIR")
+    format_arg(sp, "format of --plot (default png)")
+    sp.add_argument("--no-progress", dest="progress", action="store_false",
+                    help="no progress bar (it shows only when stderr is a terminal)")
+    sp.set_defaults(func=cmd_sweep)
+
     sp = sub.add_parser("reproduce", parents=[_common_parser(preset_default=None)],
                         help="the paper's figures and a report against it",
                         description="Regenerate the paper's Figs. 2 (a, b) and 3 for both "
@@ -304,9 +336,10 @@ def _solve_rows(r, p: EngineParams) -> list[tuple[str, str]]:
             ("x_max", f"{r.x_max:.12g} m"),
             ("|x_max - x_s|", f"{abs(r.residual):.3g} m (tol {r.tol:g} m)"),
             ("iterations", str(r.iterations)), ("n_sim", str(r.n_sim)),
-            ("time", f"{r.time_s * 1e3:.1f} ms"), ("t_turn", f"{r.t_turn * 1e3:.6g} ms")]
-    if p.c_e > 0:
-        rows += [("energy_out", f"{r.energy_out:.6g} J"), ("power", f"{r.power:.6g} W")]
+            ("time", f"{r.time_s * 1e3:.1f} ms"), ("t_turn", f"{r.t_turn * 1e3:.6g} ms"),
+            ("frequency", f"{r.frequency:.6g} Hz (1 / (2 t_turn))"),
+            ("energy_out", f"{r.energy_out:.6g} J per stroke (c_e = {p.c_e:g} N s/m)"),
+            ("power", f"{r.power:.6g} W (energy_out / t_turn)")]
     return rows + [("message", r.message)]
 
 
@@ -394,6 +427,113 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     for key, path in res["paths"].items():
         print(f"wrote {path}")
     return EXIT_OK if res["all_converged"] else EXIT_FAILED
+
+
+_SWEEP_KEYS = {"out": "--out", "resume": "--resume", "workers": "--workers",
+               "scheduler": "--scheduler", "backend": "--backend"}
+
+
+def _parse_workers(text: str | None) -> int | None:
+    if text is None:
+        return None
+    try:
+        n = int(text)
+    except ValueError:
+        n = 0
+    if n < 1:
+        raise ParameterError("--workers", text, "must be an integer >= 1")
+    return n
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``linear-engine sweep --grid KEY=START:STOP:NUM ... --out FILE.csv``."""
+    from .solvers import DEFAULT_TOL
+    from .sweep import parse_grid, sweep
+
+    p = load_params(args)
+    grid = parse_grid(args.grid)
+    lam0, tol = _solver_inputs(args)
+    options = _parse_options(args.options)
+    workers = _parse_workers(args.workers)
+    if args.backend == "dask" and args.scheduler is None:
+        raise ParameterError("--scheduler", None, "is required with --backend dask "
+                             "(the scheduler's address, e.g. tcp://host:8786)")
+    if args.backend == "local" and args.scheduler is not None:
+        raise ParameterError("--scheduler", args.scheduler, "needs --backend dask")
+    if args.backend == "dask" and workers is not None:
+        raise ParameterError("--workers", args.workers, "applies to --backend local only "
+                             "(a dask cluster has its own workers)")
+    out = Path(args.out)
+    if out.is_dir():
+        raise ParameterError("--out", args.out, "must be a file name, not a folder")
+    writable_folder("--out", out.parent, args.out)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    try:
+        table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
+                      progress=args.progress, backend=args.backend, scheduler=args.scheduler,
+                      lam0=lam0, tol=DEFAULT_TOL if tol is None else tol, **options)
+    except ParameterError as exc:
+        if exc.key in _SWEEP_KEYS:
+            raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
+                                 else exc.value, exc.rule) from None
+        raise
+    except (OSError, RuntimeError) as exc:     # a write that failed, a worker that died
+        detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        _print_error(f"sweep into {args.out} stopped: {detail}; the rows written so far are "
+                     "kept: fix the cause and run the same command with --resume")
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        from .sweep import read_sweep
+        try:
+            n = len(read_sweep(out))
+        except (OSError, ParameterError):
+            n = 0
+        print(f"{PROG}: interrupted: {n} points are in {out}; run the same command with "
+              "--resume to finish", file=sys.stderr)
+        return 130
+    plots, note = [], None
+    if plot_dir is not None:
+        from .plotting import sweep_figures
+        plots, note = sweep_figures(table, p, plot_dir, args.fmt)
+    failed = table.failed
+    if args.json:
+        doc = {"out": str(out), "grid": table.grid, "method": args.method,
+               "n_points": len(table), "n_converged": len(table) - len(failed),
+               "n_failed": len(failed), "n_resumed": table.n_resumed,
+               "n_computed": table.n_computed, "all_converged": not failed,
+               "elapsed_s": table.elapsed_s, "workers": table.workers,
+               "backend": table.backend, "sweep_id": table.sweep_id,
+               "plots": [str(f) for f in plots], "plot_note": note, "rows": list(table)}
+        print_json(doc, p)
+        return EXIT_OK if not failed else EXIT_FAILED
+    shape = " x ".join(f"{len(v)} {k}" for k, v in table.grid.items())
+    rate = table.n_computed / table.elapsed_s if table.elapsed_s > 0 else math.nan
+    rows = [("points", f"{len(table)} ({shape})"),
+            ("converged", f"{len(table) - len(failed)}" + (f", {len(failed)} NOT" if failed
+                                                            else " (all)")),
+            ("computed", (f"{table.n_computed} in {table.elapsed_s:.3g} s ({rate:.4g} points/s, "
+                          f"{table.workers} {'dask thread' if table.backend == 'dask' else 'worker'}"
+                          f"{'s' if table.workers != 1 else ''})" if table.n_computed else
+                          "none (every point was in the CSV)")
+             + (f"; {table.n_resumed} kept from the CSV" if table.n_resumed else "")),
+            ("out", str(out))]
+    conv = [r for r in table if r["converged"]]
+    if conv:
+        lams = [r["lam"] for r in conv]
+        rows.append(("lam", f"{min(lams):.6g} .. {max(lams):.6g}"))
+        if p.c_e > 0 or any(k == "c_e" for k in table.grid):
+            pw = [r["power"] for r in conv]
+            rows.append(("power", f"{min(pw):.6g} .. {max(pw):.6g} W"))
+    for f in plots:
+        rows.append(("plot", str(f)))
+    if note:
+        rows.append(("plot note", note))
+    if failed:
+        r = failed[0]
+        at = ", ".join(f"{k} = {r[k]:g}" for k in table.keys)
+        rows.append(("first failure", f"index {r['index']} ({at}): {r['message']}"))
+    print_summary(rows)
+    return EXIT_OK if not failed else EXIT_FAILED
 
 
 # -- entry point -----------------------------------------------------------------

@@ -77,12 +77,12 @@ class SolveResult:
 
     @property
     def power(self) -> float:
-        """Mean electrical power over the stroke, W."""
-        return self.energy_out / self.t_turn if self.t_turn > 0 else 0.0
+        """Mean electrical power over the stroke, W (nan without a stroke)."""
+        return self.energy_out / self.t_turn if self.t_turn > 0 else math.nan
 
     @property
     def frequency(self) -> float:
-        """Estimated cycle frequency ``1 / (2 t_turn)``, Hz (two strokes a cycle)."""
+        """Estimated cycle frequency ``1 / (2 t_turn)``, Hz (two strokes a cycle; nan without a stroke)."""
         return 0.5 / self.t_turn if self.t_turn > 0 else math.nan
 
     def to_dict(self) -> dict:

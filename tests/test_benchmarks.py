@@ -11,7 +11,7 @@ import linear_engine as le
 
 BENCH = Path(__file__).resolve().parents[1] / "benchmarks"
 
-pytestmark = pytest.mark.slow      # ~15 s together
+pytestmark = pytest.mark.slow      # ~25 s together
 
 
 def run(script, out, *extra):
@@ -79,8 +79,23 @@ def check_discretization(out):
     assert Path(d["figure"]).stat().st_size > 0
 
 
+def check_sweep_throughput(out):
+    d = load(out, "sweep_throughput.json")
+    assert {"benchmark", "quick", "machine", "grid", "n_points", "runs", "speedup",
+            "max_lam_diff", "lam_diff_within_tol", "all_converged", "targets"} <= d.keys()
+    assert d["n_points"] == len(d["grid"]["q_in"]) * len(d["grid"]["x_m"]) == 50
+    assert d["params"]["c_e"] > 0 and d["all_converged"] and d["lam_diff_within_tol"]
+    assert set(d["runs"]) == {"serial", "workers=2"}
+    for r in d["runs"].values():
+        assert 0 < r["min_s"] <= r["median_s"] <= r["max_s"]
+        assert r["points_per_s"] == pytest.approx(d["n_points"] / r["median_s"])
+    assert d["runs"]["workers=2"]["workers"] == 2 and d["runs"]["serial"]["workers"] == 1
+    assert [t["status"] in ("PASS", "MISS") for t in d["targets"]] == [True]
+
+
 CHECKS = {"convergence.py": check_convergence, "speed.py": check_speed,
-          "discretization.py": check_discretization}
+          "discretization.py": check_discretization,
+          "sweep_throughput.py": check_sweep_throughput}
 
 
 @pytest.mark.parametrize("script", list(CHECKS))

@@ -1,0 +1,199 @@
+"""Throughput of a design-map sweep, points per second: serial and with worker processes.
+
+    python benchmarks/sweep_throughput.py [--quick] [--out DIR] [--repeats R] [--casadi-map]
+
+The sweep: ``le.sweep`` over ``q_in x x_m`` = 40 x 25 = 1000 points (10..30 J,
+24..40 mm) on paper-eq3 with a generator load ``c_e = 40 N s/m``, method
+``newton`` at ``tol = 1e-12`` m, each point warm-started from its
+neighbours. Every run is the whole sweep as a user runs it: the CSV written
+and fsync'd row by row into ``--out``, the process pool started (and its
+workers' CasADi functions built) inside the timing. ``serial`` is
+``workers=1`` (in this process), ``workers=2`` two processes. ``--quick``:
+10 x 5 points, one repeat.
+
+Reported: median (min, max) wall time over ``R`` repeats (default 3), points
+per second, the speed-up, strokes integrated per point, and the largest
+``|lam_parallel - lam_serial|`` (the warm-start neighbours differ at chunk
+edges, so the two agree to what ``tol`` on ``x_max`` allows, not bitwise).
+
+``--casadi-map`` also times the alternative to processes that the sweep
+module's docstring discusses: ``casadi.Function.map(n, "thread", 2)`` over a
+``rootfinder`` of free-time shooting built from CasADi alone (the library's
+methods call back into Python, which holds the GIL, so they cannot use
+threads), on the same grid, serial map and 2 threads (about 25 s for 1000
+points).
+
+Target (printed PASS/MISS, never asserted): the whole 1000-point sweep in
+at most 30 s with 2 workers on a 2-core machine.
+
+Writes ``sweep_throughput.json`` into ``--out``.
+"""
+from __future__ import annotations
+
+import math
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+import _common as C
+import linear_engine as le
+
+TARGET_S = 30.0           # the whole 1000-point sweep, 2 workers
+C_E = 40.0
+
+
+def grid(quick: bool) -> dict:
+    n_q, n_x = (10, 5) if quick else (40, 25)
+    return {"q_in": np.linspace(10.0, 30.0, n_q).tolist(),
+            "x_m": np.linspace(0.024, 0.040, n_x).tolist()}
+
+
+def timed_sweep(p, g, workers, folder: Path):
+    with tempfile.TemporaryDirectory(dir=folder) as d:
+        t0 = time.perf_counter()
+        table = le.sweep(p, g, workers=workers, out=Path(d) / "sweep.csv")
+        elapsed = time.perf_counter() - t0
+    return elapsed, table
+
+
+def summarize(times, table, n):
+    med = statistics.median(times)
+    return {"median_s": med, "min_s": min(times), "max_s": max(times), "repeats": len(times),
+            "points_per_s": n / med, "workers": table.workers,
+            "n_sim_per_point": float(np.mean([r["n_sim"] for r in table])),
+            "all_converged": table.all_converged, "n_failed": len(table.failed)}
+
+
+# -- the alternative: CasADi map with threads ----------------------------------------------
+def casadi_map(p, g, threads: int = 2) -> dict:
+    """Shooting on (lam, T) for every point with one mapped CasADi rootfinder."""
+    import casadi as ca
+
+    from linear_engine import model
+    sim = C.sim_module()
+    P, pvec = model.symbolic_params()
+    lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
+    y = ca.SX.sym("y", 2)
+    x, v = P.x_m * y[0], P.x_m * y[1] / T
+    dyn = ca.vertcat(y[1], T ** 2 * model.force(P, x, v, lam) / (P.m_s * P.x_m))
+    cv = {"abstol": 1e-14, "reltol": 1e-12, "linear_multistep_method": "adams",
+          "nonlinear_solver_iteration": "functional", "disable_internal_warnings": True,
+          "show_eval_warnings": False}
+    integ = ca.integrator("I", "cvodes", {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn},
+                          0.0, [1.0], cv)
+    keys = le.EngineParams.keys()
+    u, pv, t_g = ca.MX.sym("u", 2), ca.MX.sym("pv", len(keys)), ca.MX.sym("Tg")
+    k = dict(zip(keys, ca.vertsplit(pv)))
+    t_m = u[1] * t_g
+    yf = integ(x0=ca.vertcat(k["x0"] / k["x_m"], 0), p=ca.vertcat(u[0], t_m, pv))["xf"]
+    xf, vf = k["x_m"] * yf[0], k["x_m"] * yf[1] / t_m
+    v_scale = (k["x_s"] - k["x0"]) / t_g
+    res = ca.Function("g", [u, ca.vertcat(pv, t_g)],
+                      [ca.vertcat((xf - k["x_s"]) / k["x_s"], vf / v_scale)])
+    rf = ca.rootfinder("rf", "newton", res, {"abstol": 1e-12 / 0.0225, "max_iter": 50,
+                                             "error_on_fail": False})
+    pts = [p.replace(q_in=q, x_m=xm) for q in g["q_in"] for xm in g["x_m"]]
+    n = len(pts)
+    u0 = np.ones((2, n))
+    # Start T from the library's quadrature estimate of the stroke time at lam = 1.
+    par = np.array([[getattr(q, key) for key in keys] + [sim._t_estimate(q, 1.0)]
+                    for q in pts]).T
+    out = {}
+    for name, f in (("serial", rf.map(n, "serial")), (f"thread x{threads}",
+                                                      rf.map(n, "thread", threads))):
+        t0 = time.perf_counter()
+        sol = np.array(f(u0, par))
+        dt = time.perf_counter() - t0
+        out[name] = {"seconds": dt, "points_per_s": n / dt, "lam": sol[0].tolist()}
+    # The re-check of every point (as solve does): the first turning point at x_s within tol.
+    lam = np.array(out["serial"]["lam"])
+    ok = 0
+    for i, q in enumerate(pts):
+        try:
+            ok += bool(q.lam_min <= lam[i] <= q.lam_max
+                       and abs(le.simulate(q, float(lam[i])).x_max - q.x_s) <= 1e-10)
+        except (le.IntegrationError, le.ParameterError):
+            pass
+    for r in out.values():
+        r["n_converged"] = ok
+        r["same_as_serial"] = bool(np.array_equal(r.pop("lam"), lam, equal_nan=True))
+    return out
+
+
+def main(argv=None) -> int:
+    ap = C.parser(__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=None, help="runs per setting (default 3, quick 1)")
+    ap.add_argument("--casadi-map", action="store_true",
+                    help="also time casadi Function.map with threads (~25 s at full size)")
+    args = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    reps = args.repeats or (1 if args.quick else 3)
+    p = le.EngineParams.from_preset("paper-eq3").replace(c_e=C_E)
+    g = grid(args.quick)
+    n = math.prod(len(v) for v in g.values())
+    args.out.mkdir(parents=True, exist_ok=True)
+    m = C.machine()
+    sw = sys.modules["linear_engine.sweep"]
+    start_method = sw._mp_context().get_start_method()
+    print(f"Sweep throughput: {n} points (q_in {len(g['q_in'])} x x_m {len(g['x_m'])}) on "
+          f"paper-eq3 with c_e = {C_E:g} N s/m, newton, tol {C.TOL:g} m; median of {reps}")
+    print(C.machine_line(m) + f"; pool start method {start_method}")
+    le.solve(p)                            # CasADi functions built once, outside the timing
+    runs, tables = {}, {}
+    for name, workers in (("serial", 1), ("workers=2", 2)):
+        times = []
+        for _ in range(reps):
+            dt, table = timed_sweep(p, g, workers, args.out)
+            times.append(dt)
+        runs[name], tables[name] = summarize(times, table, n), table
+    ser, par = tables["serial"], tables["workers=2"]
+    diffs = [abs(a["lam"] - b["lam"]) for a, b in zip(ser, par)]
+    # What tol on x_max allows: |d lam| <= 2 tol / |dx_max/dlam| at each point.
+    def allowed(a):
+        q = p.replace(q_in=a["q_in"], x_m=a["x_m"])
+        return 2 * C.TOL / abs(le.simulate(q, a["lam"]).dx_max_dlam) + 1e-13
+    within = all(d <= allowed(a) for a, d in zip(ser, diffs) if d > 1e-13)
+    speedup = runs["serial"]["median_s"] / runs["workers=2"]["median_s"]
+    print(f"\n  {'run':<12}{'median s':>10}{'min':>8}{'max':>8}{'points/s':>10}"
+          f"{'strokes/pt':>12}  converged")
+    for name, r in runs.items():
+        print(f"  {name:<12}{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
+              f"{r['points_per_s']:>10.1f}{r['n_sim_per_point']:>12.3f}  "
+              f"{'all' if r['all_converged'] else str(r['n_failed']) + ' NOT'}")
+    print(f"  speed-up with 2 workers: {speedup:.2f}x; max |lam_2 - lam_1| = {max(diffs):.1e} "
+          f"(median {statistics.median(diffs):.1e}); within 2 tol / |dx_max/dlam|: "
+          f"{'yes' if within else 'NO'}")
+    cm = None
+    if args.casadi_map:
+        cm = casadi_map(p, g)
+        print("\n  casadi Function.map of a shooting rootfinder (the alternative to processes):")
+        for name, r in cm.items():
+            print(f"  {name:<12}{r['seconds']:>10.2f} s{r['points_per_s']:>10.1f} points/s  "
+                  f"{r['n_converged']} of {n} at x_s within 1e-10 m (checked with simulate)")
+    scale = 1000 / n                       # quick: extrapolated to 1000 points
+    goal = runs["workers=2"]["median_s"] * scale
+    status = "PASS" if goal <= TARGET_S else "MISS"
+    note = "" if n == 1000 else f" (extrapolated from {n} points)"
+    print(f"\nTarget: {status} the 1000-point sweep with 2 workers in <= {TARGET_S:g} s: "
+          f"{goal:.1f} s{note}")
+    doc = {"benchmark": "sweep_throughput", "quick": args.quick, "machine": m,
+           "start_method": start_method, "params": p.to_dict(), "grid": g, "n_points": n,
+           "method": "newton", "tol": C.TOL, "runs": runs, "speedup": speedup,
+           "max_lam_diff": max(diffs), "median_lam_diff": statistics.median(diffs),
+           "lam_diff_within_tol": within,
+           "all_converged": all(r["all_converged"] for r in runs.values()),
+           "casadi_map": cm,
+           "targets": [{"target": f"1000-point sweep with 2 workers <= {TARGET_S:g} s",
+                        "value_s": goal, "extrapolated": n != 1000, "status": status}],
+           "elapsed_s": time.perf_counter() - t_start}
+    path = C.write_json(args.out, "sweep_throughput.json", doc)
+    print(f"wrote {path} ({doc['elapsed_s']:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

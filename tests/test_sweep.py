@@ -1,0 +1,449 @@
+"""Sweeps over operating points: ``le.sweep`` and ``linear-engine sweep``.
+
+The grid, the CSV written row by row (kill -9 and resume: every point once),
+failed points as rows, parallel = serial, the dask backend, the figures.
+"""
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+import linear_engine as le
+from linear_engine import cli
+from linear_engine.sweep import RESULT_COLUMNS, columns, parse_grid, parse_grid_item, read_sweep
+
+EQ3 = le.EngineParams.from_preset("paper-eq3")
+LOAD = EQ3.replace(c_e=40.0)
+SMALL = {"q_in": [12.0, 18.0, 24.0], "x_m": [0.026, 0.03, 0.034, 0.04]}
+SMALL_ARGS = ["--grid", "q_in=12,18,24", "--grid", "x_m=0.026,0.03,0.034,0.04", "--set", "c_e=40"]
+PREFIX = "linear-engine: error: "
+TOL = le.solvers.DEFAULT_TOL
+
+
+def run(capsys, *argv):
+    code = cli.main([str(a) for a in argv])
+    out, err = capsys.readouterr()
+    return code, out, err
+
+
+def assert_one_error_line(err, *words):
+    assert "Traceback" not in err
+    lines = err.splitlines()
+    assert len(lines) == 1, err
+    assert lines[0].startswith(PREFIX), err
+    for w in words:
+        assert w in lines[0], (w, err)
+
+
+def same(a, b) -> bool:
+    """Equal values, nan equal to nan."""
+    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
+        return True
+    return a == b
+
+
+def same_rows(rows_a, rows_b, skip=()):
+    assert len(rows_a) == len(rows_b)
+    for a, b in zip(rows_a, rows_b):
+        assert list(a) == list(b)
+        for k in a:
+            if k not in skip:
+                assert same(a[k], b[k]), (k, a, b)
+
+
+def assert_equal_to_tolerance(rows, ref, p=LOAD, tol=TOL):
+    """Same points, both converged, lam equal to what tol on x_max allows (plus round-off)."""
+    assert [r["index"] for r in rows] == [r["index"] for r in ref]
+    worst = 0.0
+    for r, s in zip(rows, ref):
+        assert r["converged"] and s["converged"], (r, s)
+        q = p.replace(**{k: r[k] for k in ("q_in", "x_m") if k in r})
+        slope = abs(le.simulate(q, s["lam"]).dx_max_dlam)
+        assert abs(r["lam"] - s["lam"]) <= 2 * tol / slope + 1e-13, (r, s)
+        worst = max(worst, abs(r["lam"] - s["lam"]))
+        for k in ("energy_out", "power", "t_turn", "frequency"):
+            assert r[k] == pytest.approx(s[k], rel=1e-8), k
+    return worst
+
+
+# -- the grid ---------------------------------------------------------------------------------
+def test_parse_grid_forms():
+    assert parse_grid_item("x_m=0.03:0.04:3") == ("x_m", [0.03, 0.035, 0.04])
+    assert parse_grid_item(" x_m = 0.03:0.04:1 ") == ("x_m", [0.03])
+    assert parse_grid_item("q_in=10,12.5, 20") == ("q_in", [10.0, 12.5, 20.0])
+    assert parse_grid_item("c_e=40") == ("c_e", [40.0])
+    g = parse_grid(["x_m=0.03:0.04:2", "q_in=1,2,3"])
+    assert list(g) == ["x_m", "q_in"] and g["q_in"] == [1.0, 2.0, 3.0]
+    assert columns(["x_m"]) == ("index", "x_m", *RESULT_COLUMNS)
+
+
+@pytest.mark.parametrize("grid, words", [
+    (["x_m=a:b:c"], ["--grid x_m", "'a:b:c'", "START 'a' is not a number"]),
+    (["x_m=0.03:0.04:0"], ["--grid x_m", "'0.03:0.04:0'", "NUM '0' must be an integer >= 1"]),
+    (["x_m=0.03:0.04:2.5"], ["--grid x_m", "NUM '2.5' must be an integer >= 1"]),
+    (["x_m=0.03:0.04"], ["--grid x_m", "'0.03:0.04'", "three fields"]),
+    (["x_m=0.03:inf:3"], ["--grid x_m", "STOP 'inf' must be finite"]),
+    (["x_m=0.03,abc"], ["--grid x_m", "value 'abc' is not a number"]),
+    (["x_m="], ["--grid x_m", "needs values"]),
+    (["bore=1:2:3"], ["--grid bore", "'1:2:3'", "unknown key", "x_m", "c_e"]),
+    (["x_m"], ["--grid", "'x_m'", "KEY=START:STOP:NUM"]),
+    (["=0.03:0.04:3"], ["--grid", "'=0.03:0.04:3'", "KEY=START:STOP:NUM"]),
+    (["x_m=0.03", "x_m=0.04"], ["--grid x_m", "given twice"]),
+])
+def test_bad_grid_spec_exit_2(capsys, tmp_path, grid, words):
+    f = tmp_path / "s.csv"
+    argv = ["sweep", "--out", f]
+    for g in grid:
+        argv += ["--grid", g]
+    code, out, err = run(capsys, *argv)
+    assert code == 2 and out == ""
+    assert_one_error_line(err, *words)
+    assert not f.exists()
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--workers", "0"], ["--workers", "'0'", "integer >= 1"]),
+    (["--workers", "two"], ["--workers", "'two'", "integer >= 1"]),
+    (["--backend", "dask"], ["--scheduler", "required with --backend dask"]),
+    (["--scheduler", "tcp://127.0.0.1:1"], ["--scheduler", "needs --backend dask"]),
+    (["--option", "bogus=1"], ["bogus", "unknown option", "max_iter"]),
+    (["--method", "nope"], ["method", "'nope'", "newton"]),
+    (["--lam0", "9"], ["lam0", "lam_max"]),
+    (["--tol", "-1"], ["tol", "> 0"]),
+    (["--set", "bore=1"], ["bore", "unknown key"]),
+    (["--backend", "spark"], ["--backend", "invalid choice", "spark"]),
+])
+def test_bad_options_exit_2(capsys, tmp_path, extra, words):
+    f = tmp_path / "s.csv"
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", f, *extra)
+    assert code == 2 and out == ""
+    assert_one_error_line(err, *words)
+    assert not f.exists()
+
+
+def test_bad_out_exit_2(capsys, tmp_path):
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", tmp_path)
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "--out", str(tmp_path), "not a folder")
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    bad = blocker / "s.csv"                       # a folder that is a file
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", bad)
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "--out", str(bad), "writable")
+    with pytest.raises(le.ParameterError, match="grid"):
+        le.sweep(EQ3, {})
+    with pytest.raises(le.ParameterError, match="x_m"):
+        le.sweep(EQ3, {"x_m": [[0.03, 0.04]]})
+    with pytest.raises(le.ParameterError, match="resume"):
+        le.sweep(EQ3, {"x_m": [0.03]}, resume=True)
+
+
+# -- failed points are rows -----------------------------------------------------------------------
+def test_failing_points_are_rows_and_the_sweep_goes_on(capsys, tmp_path):
+    # x_m = 0.02 < x_s: no valid parameter set; lam_max = 0.9 < lam* (~0.92-0.98): root outside.
+    grid = {"x_m": [0.02, 0.026, 0.03], "lam_max": [0.9, 4.0]}
+    t = le.sweep(LOAD, grid, workers=1)
+    assert [r["index"] for r in t] == list(range(6)) and t.keys == ("x_m", "lam_max")
+    by = {(r["x_m"], r["lam_max"]): r for r in t}
+    for lam_max in (0.9, 4.0):
+        r = by[(0.02, lam_max)]
+        assert not r["converged"] and math.isnan(r["lam"]) and r["n_sim"] == 0
+        assert r["message"].startswith("ParameterError: x_m = 0.02: must be > x_s")
+    for x_m in (0.026, 0.03):
+        bad, good = by[(x_m, 0.9)], by[(x_m, 4.0)]
+        assert not bad["converged"] and "root outside bounds" in bad["message"]
+        assert "raise lam_max" in bad["message"]
+        assert good["converged"] and good["lam"] > 0.9
+        assert good["lam"] == pytest.approx(le.solve(LOAD.replace(x_m=x_m)).lam, abs=1e-9)
+    assert not t.all_converged and len(t.failed) == 4
+    # The command: exit 1, every row in the CSV, the first failure named.
+    f = tmp_path / "f.csv"
+    code, out, err = run(capsys, "sweep", "--set", "c_e=40", "--grid", "x_m=0.02,0.026,0.03",
+                         "--grid", "lam_max=0.9,4", "--out", f, "--workers", "2")
+    assert code == 1 and err == ""
+    assert "converged     : 2, 4 NOT" in out and "first failure" in out
+    rows = read_sweep(f)
+    assert len(rows) == 6 and sorted(r["index"] for r in rows) == list(range(6))
+    assert [r["converged"] for r in rows] == [r["converged"] for r in t]
+
+
+def test_integration_error_is_a_row(monkeypatch):
+    from linear_engine.simulate import IntegrationError
+    real = le.solve
+
+    def flaky(p, method, **kw):
+        if p.x_m == 0.03:
+            raise IntegrationError(1.0, "CV_TOO_MUCH_WORK")
+        return real(p, method, **kw)
+    monkeypatch.setattr(le.solvers, "solve", flaky)
+    t = le.sweep(LOAD, {"x_m": [0.026, 0.03, 0.034]}, workers=1)
+    assert [r["converged"] for r in t] == [True, False, True]
+    assert t[1]["message"] == "IntegrationError: integration failed at lam = 1.0: CV_TOO_MUCH_WORK"
+
+
+# -- the table and the CSV ---------------------------------------------------------------------------
+def test_api_table_equals_csv(capsys, tmp_path):
+    f = tmp_path / "t.csv"
+    t = le.sweep(LOAD, SMALL, workers=1, out=f)
+    assert isinstance(t, list) and all(isinstance(r, dict) for r in t)
+    assert len(t) == 12 and t.all_converged and t.n_computed == 12 and t.n_resumed == 0
+    back = read_sweep(f)
+    same_rows(back, t)
+    assert back.grid == SMALL and back.keys == t.keys and back.sweep_id == t.sweep_id
+    lines = f.read_text().splitlines()
+    assert lines[0] == ",".join(columns(["q_in", "x_m"])) and len(lines) == 13
+    assert len({r["sweep_id"] for r in t}) == 1
+    # The C order of the grid: the last key fastest.
+    assert [(r["q_in"], r["x_m"]) for r in t] == [(q, x) for q in SMALL["q_in"] for x in SMALL["x_m"]]
+    for r in t:
+        assert r["power"] == r["energy_out"] / r["t_turn"] and r["energy_out"] > 0
+        assert r["frequency"] == 0.5 / r["t_turn"]
+        assert abs(r["x_max"] - LOAD.x_s) <= TOL
+    # Warm starts: every point but the first starts from a neighbour.
+    assert t[0]["lam0"] == 1.0 and all(r["lam0"] != 1.0 for r in t[1:])
+    a = t.to_array()
+    assert a.dtype.names == columns(["q_in", "x_m"]) and a.shape == (12,)
+    assert a["converged"].all() and np.array_equal(a["lam"], [r["lam"] for r in t])
+    assert np.array_equal(le.sweep_to_array(t), a)
+    # The command's --json rows are the same table.
+    g = tmp_path / "c.csv"
+    code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", g, "--workers", "1", "--json")
+    assert code == 0 and err == ""
+    doc = json.loads(out)
+    assert doc["n_points"] == 12 and doc["all_converged"] and doc["out"] == str(g)
+    assert doc["params"] == LOAD.to_dict() and doc["grid"] == SMALL
+    same_rows(doc["rows"], read_sweep(g), skip=("time_s",))
+    same_rows(read_sweep(g), t, skip=("time_s",))
+
+
+def test_warm_starts_save_strokes():
+    # From the neighbour, extrapolated linearly along the grid where two are known.
+    xs = list(np.linspace(0.026, 0.032, 10))
+    t = le.sweep(LOAD, {"x_m": xs}, workers=1)
+    assert t[1]["lam0"] == t[0]["lam"]
+    assert t[2]["lam0"] == 2 * t[1]["lam"] - t[0]["lam"]
+    cold = [le.solve(LOAD.replace(x_m=x)).n_sim for x in xs]
+    assert sum(r["n_sim"] for r in t) < sum(cold)
+    assert max(r["n_sim"] for r in t[2:]) <= 3
+
+
+def test_parallel_equals_serial(tmp_path):
+    grid = {"q_in": [10.0, 15.0, 20.0, 25.0, 30.0], "x_m": [0.024, 0.028, 0.032, 0.036]}
+    ser = le.sweep(LOAD, grid, workers=1)
+    par = le.sweep(LOAD, grid, workers=2, out=tmp_path / "p.csv")
+    assert par.workers == 2 and par.all_converged
+    assert {r["lam0"] for r in par} - {1.0}          # warm starts inside the chunks
+    worst = assert_equal_to_tolerance(par, ser)
+    assert worst < 1e-9
+    same_rows(read_sweep(tmp_path / "p.csv"), par)
+
+
+# -- resume ---------------------------------------------------------------------------------------
+def test_resume_keeps_rows_and_truncates_a_partial_line(tmp_path):
+    f = tmp_path / "r.csv"
+    full = le.sweep(LOAD, SMALL, workers=1, out=f)
+    lines = f.read_bytes().splitlines(keepends=True)
+    # Keep the header and 4 rows, then half a row without its newline (a kill mid-write).
+    f.write_bytes(b"".join(lines[:5]) + lines[5][:20])
+    t = le.sweep(LOAD, SMALL, workers=1, out=f, resume=True)
+    assert t.n_resumed == 4 and t.n_computed == 8
+    rows = read_sweep(f)
+    assert sorted(r["index"] for r in rows) == list(range(12))
+    assert f.read_bytes().count(b"\n") == 13 and f.read_bytes().endswith(b"\n")
+    assert_equal_to_tolerance(rows, full)
+    same_rows(rows[:4], full[:4])                     # the kept rows are untouched
+    # The resumed points warm-start from the kept ones.
+    assert all(r["lam0"] != 1.0 for r in t[4:])
+    # Nothing left: nothing computed, the file unchanged.
+    before = f.read_bytes()
+    again = le.sweep(LOAD, SMALL, workers=2, out=f, resume=True)
+    assert again.n_computed == 0 and again.n_resumed == 12 and f.read_bytes() == before
+    # resume on a missing file is a fresh sweep.
+    g = tmp_path / "new.csv"
+    assert le.sweep(LOAD, {"x_m": [0.03]}, out=g, resume=True).n_computed == 1
+
+
+def test_refuse_existing_and_mismatched(capsys, tmp_path):
+    f = tmp_path / "m.csv"
+    code, _, _ = run(capsys, "sweep", *SMALL_ARGS, "--out", f, "--workers", "1")
+    assert code == 0
+    before = f.read_bytes()
+    code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", f)
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "--out", str(f), "exists; use --resume or another --out")
+    bad = [
+        (["--grid", "q_in=12,18,24", "--grid", "x_m=0.026,0.03", "--set", "c_e=40"],
+         ["does not match this sweep's grid"]),
+        (["--grid", "q_in=12,18,24", "--set", "c_e=40"], ["header does not match"]),
+        (["--grid", "x_m=0.026,0.03,0.034,0.04", "--grid", "q_in=12,18,24", "--set", "c_e=40"],
+         ["header does not match"]),
+        ([*SMALL_ARGS, "--set", "c_e=41"], ["another sweep", "sweep_id"]),
+        ([*SMALL_ARGS, "--method", "heuristic"], ["another sweep"]),
+        ([*SMALL_ARGS, "--tol", "1e-11"], ["another sweep"]),
+    ]
+    for argv, words in bad:
+        code, out, err = run(capsys, "sweep", *argv, "--out", f, "--resume")
+        assert code == 2 and out == "", argv
+        assert_one_error_line(err, "--resume", str(f), "use another --out", *words)
+        assert f.read_bytes() == before
+    # A different lam0 or worker count is the same sweep.
+    code, out, _ = run(capsys, "sweep", *SMALL_ARGS, "--out", f, "--resume", "--lam0", "2",
+                       "--workers", "2")
+    assert code == 0 and "none (every point was in the CSV)" in out
+
+
+def _data_rows(path) -> int:
+    try:
+        return max(0, path.read_bytes().count(b"\n") - 1)
+    except FileNotFoundError:
+        return 0
+
+
+def _kill_after(argv, path, rows, sig):
+    """Start the command in its own session, send ``sig`` to it once ``rows`` rows are written."""
+    proc = subprocess.Popen([sys.executable, "-m", "linear_engine", *map(str, argv)],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    t0 = time.monotonic()
+    while _data_rows(path) < rows and proc.poll() is None and time.monotonic() - t0 < 60:
+        time.sleep(0.005)
+    os.killpg(proc.pid, sig)
+    out, err = proc.communicate(timeout=60)
+    return proc.returncode, out, err, _data_rows(path)
+
+
+# 40 points with the SciPy method (~50 ms a point, and it ignores lam0: the same answer
+# whatever the warm start, so resumed rows must equal an uninterrupted sweep's exactly).
+KILL_GRID = {"q_in": list(np.linspace(10.0, 30.0, 5)), "x_m": list(np.linspace(0.026, 0.04, 8))}
+KILL_ARGS = ["sweep", "--grid", "q_in=10:30:5", "--grid", "x_m=0.026:0.04:8", "--set", "c_e=40",
+             "--method", "scipy", "--no-progress"]
+
+
+def _check_resumed(path, reference):
+    rows = read_sweep(path)
+    assert sorted(r["index"] for r in rows) == list(range(40))      # each point exactly once
+    assert len(path.read_bytes().splitlines()) == 41
+    same_rows(rows, reference, skip=("time_s", "lam0"))
+
+
+@pytest.fixture(scope="module")
+def kill_reference():
+    return le.sweep(LOAD, KILL_GRID, method="scipy", workers=2)
+
+
+def test_sigkill_then_resume(tmp_path, kill_reference):
+    f = tmp_path / "k.csv"
+    argv = [*KILL_ARGS, "--out", f, "--workers", "1"]
+    code, out, err, n = _kill_after(argv, f, 6, signal.SIGKILL)
+    assert code == -signal.SIGKILL and 6 <= n < 40, (code, n, err)
+    with open(f, "ab") as fh:                  # and a torn last line, as a kill mid-write leaves
+        fh.write(b"39,30.0,0.04,1.1")
+    r = subprocess.run([sys.executable, "-m", "linear_engine", *map(str, argv), "--resume"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0 and r.stderr == "", r.stderr
+    assert f"{n} kept from the CSV" in r.stdout
+    _check_resumed(f, kill_reference)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
+def test_parallel_interrupt_then_resume(tmp_path, kill_reference, sig):
+    f = tmp_path / "k.csv"
+    argv = [*KILL_ARGS, "--out", f, "--workers", "2"]
+    code, out, err, n = _kill_after(argv, f, 8, sig)
+    assert 8 <= n < 40, (code, n, err)
+    if sig == signal.SIGINT:                   # Ctrl-C: a clean stop, one line, exit 130
+        assert code == 130 and out == ""
+        assert err.splitlines() == [f"linear-engine: interrupted: {n} points are in {f}; "
+                                    "run the same command with --resume to finish"]
+    else:
+        assert code == -signal.SIGKILL
+    r = subprocess.run([sys.executable, "-m", "linear_engine", *map(str, argv), "--resume"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    _check_resumed(f, kill_reference)
+
+
+# -- progress bar and figures -------------------------------------------------------------------
+class _Tty(io.StringIO):
+    def isatty(self):
+        return True
+
+
+def test_progress_bar_only_on_a_terminal(capsys, tmp_path, monkeypatch):
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.026,0.03", "--out", tmp_path / "a.csv")
+    assert code == 0 and err == ""                      # stderr is not a terminal here
+    tty = _Tty()
+    monkeypatch.setattr(sys, "stderr", tty)
+    assert cli.main(["sweep", "--grid", "x_m=0.026,0.03", "--out", str(tmp_path / "b.csv"),
+                     "--workers", "1"]) == 0
+    bar = tty.getvalue()
+    assert "2/2" in bar and ("pt/s" in bar or "s/pt" in bar), bar
+    tty2 = _Tty()
+    monkeypatch.setattr(sys, "stderr", tty2)
+    assert cli.main(["sweep", "--grid", "x_m=0.026,0.03", "--out", str(tmp_path / "c.csv"),
+                     "--no-progress", "--workers", "1"]) == 0
+    assert tty2.getvalue() == ""
+
+
+def _is_png(path):
+    return path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_plot_contour_maps(capsys, tmp_path):
+    d = tmp_path / "fig"
+    code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", tmp_path / "s.csv",
+                         "--plot", d, "--workers", "1")
+    assert code == 0 and err == ""
+    for name in ("sweep_lam.png", "sweep_power.png"):     # power: c_e > 0
+        assert _is_png(d / name) and f"plot      : {d / name}" in out
+    # Without a load only lam*; three swept keys: the first two at the first value of the third.
+    d2 = tmp_path / "fig2"
+    code, out, err = run(capsys, "sweep", "--grid", "q_in=12,24", "--grid", "x_m=0.026,0.03",
+                         "--grid", "f_f=0,50", "--out", tmp_path / "t.csv", "--plot", d2,
+                         "--format", "svg", "--workers", "1")
+    assert code == 0 and sorted(os.listdir(d2)) == ["sweep_lam.svg"]
+    assert "shown at f_f = 0" in out
+    assert "shown at f_f = 0" in (d2 / "sweep_lam.svg").read_text()
+    # One swept key: a line plot, failures marked.
+    d3 = tmp_path / "fig3"
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.02,0.026,0.03", "--set", "c_e=40",
+                         "--out", tmp_path / "u.csv", "--plot", d3, "--workers", "1")
+    assert code == 1 and _is_png(d3 / "sweep_lam.png") and _is_png(d3 / "sweep_power.png")
+
+
+# -- dask ----------------------------------------------------------------------------------------
+def test_dask_backend_equals_serial(capsys, tmp_path):
+    distributed = pytest.importorskip(
+        "distributed", reason="dask.distributed is not installed: pip install 'linear_engine[dask]'")
+    ser = le.sweep(LOAD, SMALL, workers=1)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=":0") as cluster:
+        t = le.sweep(LOAD, SMALL, backend="dask", scheduler=cluster.scheduler_address,
+                     out=tmp_path / "d.csv")
+        assert t.backend == "dask" and t.workers == 2
+        assert_equal_to_tolerance(t, ser)
+        same_rows(read_sweep(tmp_path / "d.csv"), t)
+        f = tmp_path / "c.csv"
+        code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", f, "--backend", "dask",
+                             "--scheduler", cluster.scheduler_address)
+        assert code == 0, err
+        assert "2 dask threads" in out
+        assert_equal_to_tolerance(read_sweep(f), ser)
+    import dask
+    with dask.config.set({"distributed.comm.timeouts.connect": "0.5s"}):
+        code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", tmp_path / "x.csv",
+                             "--backend", "dask", "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "--scheduler", "tcp://127.0.0.1:9", "running dask scheduler")
+    assert not (tmp_path / "x.csv").exists()
