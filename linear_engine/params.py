@@ -38,7 +38,11 @@ class ParameterError(ValueError):
 
     def __init__(self, key: str, value: Any, rule: str):
         self.key, self.value, self.rule = key, value, rule
-        super().__init__(f"{key} = {value!r}: {rule}")
+        try:
+            text = repr(value)
+        except RecursionError:      # e.g. a TOML value nested 1000 deep
+            text = f"<{type(value).__name__} nested too deeply to print>"
+        super().__init__(f"{key} = {text}: {rule}")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -99,7 +103,11 @@ class EngineParams:
             value = getattr(self, f.name)
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ParameterError(f.name, value, "must be a number")
-            if not math.isfinite(value):
+            try:
+                finite = math.isfinite(value)
+            except OverflowError:       # an int beyond float range (TOML allows any size)
+                finite = False
+            if not finite:
                 raise ParameterError(f.name, value, "must be a finite number")
             object.__setattr__(self, f.name, float(value))
         for key, rule, ok in self._rules():
@@ -199,11 +207,16 @@ class EngineParams:
         return math.sqrt(self.p_l / self.p_r)
 
 
+def _shown(key: Any) -> str:
+    """A key as the error names it: quoted when it is not a plain name (``''``, ``"x m"``)."""
+    return key if isinstance(key, str) and key.isidentifier() else repr(key)
+
+
 def _check_keys(values: Mapping[str, Any]) -> None:
     valid = EngineParams.keys()
     for key in values:
         if key not in valid:
-            raise ParameterError(str(key), values[key], f"unknown key; valid keys: {', '.join(valid)}")
+            raise ParameterError(_shown(key), values[key], f"unknown key; valid keys: {', '.join(valid)}")
 
 
 def _parse_toml(text: str, where: str) -> dict[str, Any]:
@@ -211,9 +224,13 @@ def _parse_toml(text: str, where: str) -> dict[str, Any]:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ParameterError("file", where, f"must be valid TOML ({exc})") from None
+    except RecursionError:          # tomllib parses nested arrays/tables recursively
+        raise ParameterError("file", where, "must be valid TOML (values nested too deeply "
+                             "to parse; parameter files hold plain numbers)") from None
     for key, value in data.items():
         if isinstance(value, dict):
-            raise ParameterError(key, value, "must be a number (parameter files are flat: no tables)")
+            raise ParameterError(_shown(key), value,
+                                 "must be a number (parameter files are flat: no tables)")
     return data
 
 

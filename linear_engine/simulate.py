@@ -10,7 +10,14 @@ The turning point is found without integrator events (design.md section 5):
 integrate on a grid until ``v`` changes sign from + to -, then Newton on the
 time ``d`` after the last grid point where ``v > 0`` (``dv/dt = F/m_s`` is
 known from the state, so each step is one short integration), and a final
-Taylor correction that needs no integration.
+Taylor correction that needs no integration. ``dx_max/dlam`` comes from the
+energy balance at the turn, with quadratures of the kickback work and of the
+load energy's sensitivity.
+
+Where a stroke cannot be resolved in double precision it is reported, not
+integrated: a turn within ``HEAD_GAP x_m`` of the kickback head, a start that
+close to the left head, and a load that overdamps the stroke (it creeps to
+its rest point and never turns). See :class:`IntegrationError`.
 """
 from __future__ import annotations
 
@@ -22,6 +29,7 @@ import re
 
 import casadi as ca
 import numpy as np
+from scipy.optimize import brentq
 
 from . import model
 from .params import EngineParams
@@ -29,8 +37,19 @@ from .params import EngineParams
 __all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
 
 
+#: A stroke whose piston comes closer than ``HEAD_GAP * x_m`` to the kickback
+#: head ``x_m`` is reported as reaching the head (an IntegrationError with
+#: ``reaches_head``) instead of being integrated. Measured (n = 1.01 to 1.2,
+#: paper-eq3): down to a gap of 1e-7 x_m simulate meets the closed form to
+#: 1e-16 m in x_max and 1e-8 in dx_max/dlam at ~0.1 s a stroke; at 1e-8 x_m
+#: still 1e-7 but 0.3 s; at 1e-9 x_m 1e-5 and 1.7 s; below ~3e-10 x_m CVODES
+#: fails (CV_TOO_MUCH_WORK after 0.3 s). A turning point 1e-7 x_m (3 nm on
+#: the presets) from the head is a crash for any real engine.
+HEAD_GAP = 1e-7
+
+
 class IntegrationError(RuntimeError):
-    """CVODES failed on a stroke.
+    """CVODES failed on a stroke, or the stroke runs into the kickback head.
 
     Attributes
     ----------
@@ -38,10 +57,20 @@ class IntegrationError(RuntimeError):
         The bore scale of the failed stroke.
     reason : str
         CVODES's return flag (e.g. ``CV_TOO_MUCH_WORK``) or a description.
+    reaches_head : bool
+        True when the piston comes within ``HEAD_GAP * x_m`` of the kickback
+        head: ``x_max`` is then ``x_m`` to within that (so ``x_max > x_s``
+        whenever ``x_s`` is farther from the head), and ``lam`` is too small.
+    x_limit : float or None
+        The supremum of ``x`` over the stroke where it is known although the
+        stroke has no resolvable turning point, m: ``x_m`` for a stroke into
+        the head, the rest point for a stroke that the load overdamps (it
+        creeps there and never turns). None otherwise.
     """
 
-    def __init__(self, lam: float, reason: str):
-        self.lam, self.reason = lam, reason
+    def __init__(self, lam: float, reason: str, reaches_head: bool = False,
+                 x_limit: float | None = None):
+        self.lam, self.reason, self.reaches_head, self.x_limit = lam, reason, reaches_head, x_limit
         super().__init__(f"integration failed at lam = {lam!r}: {reason}")
 
 
@@ -103,8 +132,8 @@ class SimResult:
     t_turn : float
         Time of the turning point, s.
     dx_max_dlam : float
-        Derivative of ``x_max`` with respect to ``lam``, m, from the forward
-        sensitivity equations.
+        Derivative of ``x_max`` with respect to ``lam``, m: from the energy
+        balance at the turn, with the load energy's forward sensitivity.
     energy_out : float
         Electrical energy of the stroke, ``integral of c_e v^2 dt``, J.
     moves : bool
@@ -158,20 +187,30 @@ def _integrator(opts: SimOptions):
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
                         ca.vertcat(unscale * y[:2], unscale * y[2:]))
-    v = P.x_m * y[1] / T
-    dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn, "quad": T * P.c_e * v ** 2}
+    x, v, sv = P.x_m * y[0], P.x_m * y[1] / T, P.x_m * y[3] / T
+    # Quadratures (d/dt): the load power c_e v^2 (energy_out); the kickback
+    # work at lam = 1, A P_r v; and the load energy's derivative in lam,
+    # 2 c_e v Sv. The last two give dx_max/dlam from the energy balance.
+    dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn,
+           "quad": T * ca.vertcat(P.c_e * v ** 2, model.area(P) * model.pressure_kick(P, x) * v,
+                                  2 * P.c_e * v * sv)}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
           "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
           # failures reach the user as IntegrationError, not as CVODES chatter
           "disable_internal_warnings": True, "show_eval_warnings": False}
-    # The physical rhs of the sensitivity Sv' at a state, for the Taylor step.
-    dsv = ca.Function("dsv", [z, s, lam, pvec], [ds[1]])
+    if opts.method == "adams":
+        # Adams up to order 8, not CVODES's 12: near a head (a start close to
+        # -x_m, a stiff wall) the high orders' error estimates let x_max stray:
+        # over 2400 random parameter sets the largest error against the closed
+        # form fell from 1.5e-10 m to 3.8e-11 m (99th percentile 5.9e-12 ->
+        # 4.9e-12 m), at the same cost on the presets.
+        cv["max_order"] = 8
     # One integrator with the output grid (bracketing, trajectory), one with
     # the end point only (the short Newton steps: half the call's overhead).
     return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
-            ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), dsv, grid)
+            ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), grid)
 
 
 @functools.lru_cache(maxsize=64)
@@ -189,8 +228,9 @@ class _Stroke:
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
         self.pv = _values(p)
-        self.I, self.I_end, self.dsv, self.frac = _integrator(opts)
+        self.I, self.I_end, self.frac = _integrator(opts)
         self.calls = 0
+        self.w0 = np.array([p.x0, 0.0, 0.0, 0.0])
 
     def accel(self, x, v):
         return float(model.force(self.p, x, v, self.lam)) / self.p.m_s
@@ -198,21 +238,28 @@ class _Stroke:
     def run(self, w0: np.ndarray, T: float, end_only: bool = False):
         """Integrate from physical ``w0 = [x, v, Sx, Sv]`` over ``T`` seconds.
 
-        Returns times (n_grid,), states (4, n_grid) and cumulative energy
-        (n_grid,) on the output grid, or at the end only (``end_only``).
+        Returns times (n_grid,), states (4, n_grid) and the quadratures
+        (3, n_grid: load energy, kickback work at lam = 1, d(load energy)/dlam)
+        accumulated from ``w0`` on the output grid, or at the end only
+        (``end_only``).
         """
         xm = self.p.x_m
         sc = np.array([xm, xm / T, xm, xm / T])
         self.calls += 1
+        self.w0 = w0                # the last state integrated from (for failure reports)
         try:
             r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=[self.lam, T] + self.pv)
         except RuntimeError as exc:
             m = _CV_FLAG.search(str(exc))
-            raise IntegrationError(self.lam, m.group(0) if m else str(exc).splitlines()[-1]) from None
+            reason = m.group(0) if m else str(exc).splitlines()[-1]
+            if reason == "CV_TOO_MUCH_WORK":      # say which limit, so that it can be raised
+                reason += (f" (CVODES used its max_num_steps = {self.opts.max_num_steps} steps "
+                           "within one chunk of the stroke)")
+            raise IntegrationError(self.lam, reason) from None
         w = np.array(r["xf"]) * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
-        return (T if end_only else T * self.frac), w, np.array(r["qf"]).ravel()
+        return (T if end_only else T * self.frac), w, np.array(r["qf"])
 
 
 def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> float:
@@ -228,6 +275,12 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
         return math.sqrt(2 * p.m_s * d / f0)
     s = f0 + fe
     return math.sqrt(2 * p.m_s * d * fe / (f0 * s)) + math.sqrt(2 * p.m_s * d * f0 / (fe * s))
+
+
+def _stiffness(p: EngineParams, lam: float, x: float) -> float:
+    """``-dF/dx`` at ``x``, N/m (> 0: every position force is a power law that stiffens)."""
+    f = model.force_terms(p, x, 0.0, lam)
+    return float(p.n * ((f["left"] + f["heat"]) / (p.x_m + x) - f["kick"] / (p.x_m - x)))
 
 
 def _t_estimate(p: EngineParams, lam: float) -> float:
@@ -291,9 +344,13 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     Raises
     ------
     IntegrationError
-        When CVODES fails; names ``lam`` and CVODES's reason.
+        When CVODES fails; names ``lam`` and CVODES's reason. With
+        ``reaches_head`` when the piston comes within ``HEAD_GAP * x_m`` of
+        the kickback head (decided before integrating when ``c_e = 0``).
     ParameterError
-        When ``lam`` is not a finite number > 0.
+        When ``lam`` is not a finite number > 0, or the piston moves and
+        ``x0`` lies within ``HEAD_GAP x_m`` of the left head (see
+        :func:`check_resolvable`).
     """
     from .params import ParameterError
     if isinstance(lam, bool) or not isinstance(lam, numbers.Real) \
@@ -305,28 +362,193 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     if f0 <= 0:
         return SimResult(lam, p.x0, 0.0, 0.0, 0.0, False, np.zeros(1), np.array([p.x0]),
                          np.zeros(1), 0)
+    check_resolvable(p)
+    # Where the stroke cannot be resolved (see HEAD_GAP): decided from the
+    # closed-form work without the load, exact for c_e = 0 and an upper bound
+    # of the stroke otherwise (the load only takes energy out).
+    x_head = p.x_m * (1.0 - HEAD_GAP)
+    free_passes = free_stroke_reaches_head(p, lam)
+    if free_passes and p.c_e == 0:
+        raise head_error(p, lam)
+    rest = _rest_point(p, lam)
     st = _Stroke(p, lam, opts)
+    try:
+        return _stroke(st, t_guess, f0, x_head, rest)
+    except IntegrationError as exc:
+        if exc.x_limit is not None:
+            raise
+        # A failure from a state whose load-free continuation runs into the
+        # head, or near a rest point the load (nearly) critically damps, is
+        # reported as that: the stroke has no resolvable turning point.
+        x, v = st.w0[:2]
+        if free_passes and 0.5 * p.m_s * v ** 2 + _free_work(p, lam, x_head) \
+                - _free_work(p, lam, x) > 0:
+            raise head_error(p, lam, f" (CVODES: {exc.reason})") from None
+        if rest is not None and rest[2] >= _NEAR_CRITICAL * rest[3] \
+                and abs(x - rest[0]) <= 1e-2 * (p.x_m - abs(rest[0])):
+            raise creep_error(p, lam, rest, f" ({exc.reason})") from None
+        raise
+
+
+def check_resolvable(p: EngineParams, target: bool = False) -> None:
+    """Raise ParameterError if the start (and with ``target`` the target ``x_s``)
+    lies within ``HEAD_GAP x_m`` of a head, where a stroke cannot be resolved.
+
+    Near the left head the push changes over ``x_m + x0``: with the start
+    1e-8 x_m from it x_max was 3.4e-10 m off, 1e-9 x_m 4e-8 m, 1e-12 x_m
+    1.4e-6 m (paper-eq3); at 1e-7 x_m still 8e-12 m. A target that close
+    to the right head cannot be told from a crash.
+    """
+    from .params import ParameterError
+    gap = HEAD_GAP * p.x_m
+    if p.x0 + p.x_m < gap:
+        raise ParameterError("x0", p.x0, f"must lie more than {HEAD_GAP:g} x_m = {gap:.3g} m "
+                             f"from the left head -x_m = {-p.x_m!r} m to be simulated (closer, "
+                             "the integrator cannot resolve the start); raise x0")
+    if target and p.x_m - p.x_s < gap:
+        raise ParameterError("x_s", p.x_s, f"must lie more than {HEAD_GAP:g} x_m = {gap:.3g} m "
+                             f"from the kickback head x_m = {p.x_m!r} m (closer, a stroke to "
+                             "x_s cannot be told from one into the head); lower x_s or raise x_m")
+
+
+def free_stroke_reaches_head(p: EngineParams, lam: float) -> bool:
+    """Whether the stroke without its load (``c_e = 0``) comes within ``HEAD_GAP x_m``
+    of the kickback head, for a piston that moves (``F(x0) > 0``).
+
+    ``W`` is concave with ``W(x0) = 0``, so the turning point lies beyond
+    ``x_head`` exactly when ``W(x_head) > 0``. With a load the stroke is
+    shorter: then this is only a bound.
+    """
+    x_head = p.x_m * (1.0 - HEAD_GAP)
+    return p.x0 >= x_head or _free_work(p, lam, x_head) > 0
+
+
+def _free_work(p: EngineParams, lam: float, x: float) -> float:
+    """Work of the net force at rest from ``x0`` to ``x``, J (no load: closed form).
+
+    ``int_a^b s^-n ds = a^(1-n) (-expm1((1-n) log(b/a))) / (n-1)`` keeps its
+    accuracy for n near 1 and for ``a`` near 0 (a point near the head).
+    nan if the parameters overflow.
+    """
+    n = p.n
+
+    def power_integral(a, b):
+        return a ** (1 - n) * -math.expm1((1 - n) * math.log(b / a)) / (n - 1)
+    try:
+        push = p.area * p.p_l * (p.x_m + p.p_l_at) ** n + p.q_in * (n - 1) * (p.x_m - p.x_s) ** (n - 1)
+        kick = lam ** 2 * p.area * p.p_r * (p.x_m - p.p_r_at) ** n
+        return (push * power_integral(p.x_m + p.x0, p.x_m + x)
+                - kick * power_integral(p.x_m - x, p.x_m - p.x0) - p.f_f * (x - p.x0))
+    except (OverflowError, ZeroDivisionError, ValueError):
+        return math.nan
+
+
+def head_error(p: EngineParams, lam: float, detail: str = "") -> IntegrationError:
+    gap = HEAD_GAP * p.x_m
+    reason = (f"the piston reaches the kickback head x_m = {p.x_m!r} m (x_m - x < "
+              f"{HEAD_GAP:g} x_m = {gap:.3g} m, where x_max cannot be told from x_m){detail}: "
+              "lam is too small for these parameters; use a larger lam (raise lam_min)")
+    if p.x_s >= p.x_m - gap:
+        reason += f"; x_s itself lies within {gap:.3g} m of x_m: lower x_s or raise x_m"
+    return IntegrationError(lam, reason, reaches_head=True, x_limit=p.x_m)
+
+
+#: With ``c_e`` above this fraction of the critical load at the rest point,
+#: a failure near that point is reported as the stroke settling there: at
+#: 700 N s/m on paper-eq3, lam = 0.2734 (0.99 of critical) the first turn
+#: lies within round-off of the rest point and Newton on its time failed.
+_NEAR_CRITICAL = 0.9
+
+
+def _rest_point(p: EngineParams, lam: float) -> tuple[float, float, float, float] | None:
+    """``(x_eq, r_fast, c_e, c_crit)`` of the rest point ``x_eq`` (``F(x_eq, 0) = 0``)
+    for a loaded stroke (None if ``c_e = 0``).
+
+    Linearized there, ``m_s e'' + c_e e' + k e = 0`` with ``k = -dF/dx``; it is
+    overdamped when ``c_e >= c_crit = 2 sqrt(k m_s)``, with decay rates
+    ``r_fast > r_slow > 0`` (``r_fast`` is nan when underdamped). A piston
+    that comes near ``x_eq`` from below with ``v <= r_fast (x_eq - x)`` then
+    creeps to it and never stops (a turning point at t = infinity): see
+    :func:`_stroke`.
+    """
+    if p.c_e <= 0:
+        return None
+
+    def g(x):                       # F(x0) > 0, F -> -inf at x_m
+        return float(model.force(p, x, 0.0, lam))
+    lo, hi = p.x0, None
+    for k in range(1, 61):
+        b = p.x_m - (p.x_m - p.x0) * 2.0 ** -k
+        if g(b) < 0:
+            hi = b
+            break
+        lo = b
+    if hi is None:
+        return None
+    x_eq = brentq(g, lo, hi, xtol=1e-15 * p.x_m, rtol=4 * np.finfo(float).eps)
+    c_crit = 2.0 * math.sqrt(_stiffness(p, lam, x_eq) * p.m_s)
+    r_fast = (p.c_e + math.sqrt(p.c_e ** 2 - c_crit ** 2)) / (2.0 * p.m_s) \
+        if p.c_e >= c_crit else math.nan
+    return x_eq, r_fast, p.c_e, c_crit
+
+
+def creep_error(p: EngineParams, lam: float, rest, detail: str = "") -> IntegrationError:
+    x_eq, _, _, c_crit = rest
+    how = "overdamps it" if p.c_e >= c_crit else "damps it almost critically"
+    reason = (f"the stroke has no resolvable turning point: the load c_e = {p.c_e!r} N s/m "
+              f"{how} (critical 2 sqrt(k m_s) = {c_crit:.4g} N s/m at its rest point "
+              f"x = {x_eq:.9g} m, which the piston settles at without a turn that can be "
+              f"told from it){detail}; lower c_e or raise m_s")
+    return IntegrationError(lam, reason, x_limit=x_eq)
+
+
+def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
+    """The stroke of :func:`simulate` once the piston is known to move (``f0 > 0``).
+
+    ``rest`` is :func:`_rest_point`: when overdamped there, a chunk that
+    ends near the rest point in the creeping regime ends the stroke (it
+    would never turn; CVODES ran out of steps after 37 s on c_e = 1e4 N s/m).
+    """
+    p, lam, opts = st.p, st.lam, st.opts
     N = opts.n_grid
     w_start = np.array([p.x0, 0.0, 0.0, 0.0])
     # Horizon of the first chunk: a little beyond the guess, or the estimate.
+    # A guess far below the stroke time would start with many short chunks,
+    # whose restarts lost accuracy in a fast start near the left head (x_max
+    # 5e-10 m off with t_guess = 1e-7 s for a 6 ms stroke): at least a
+    # quarter of the estimate, then.
+    estimate = _t_estimate(p, lam)
+    if t_guess and t_guess > 0 and math.isfinite(estimate) and estimate > 0:
+        t_guess = max(t_guess, 0.25 * estimate)
     if not (t_guess and t_guess > 0):
-        t_guess = _t_estimate(p, lam)
+        t_guess = estimate
         if not math.isfinite(t_guess) or t_guess <= 0:
-            t_guess = math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0)    # a free flight
+            # A free flight, or for a stroke too short for the estimate's grid
+            # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
+            # oscillation about the rest point: the free flight alone put the
+            # horizon at ~1e6 such periods and CVODES ran out of steps.
+            t_guess = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
+                          math.pi * math.sqrt(p.m_s / _stiffness(p, lam, p.x0)))
     T0 = 1.15 * t_guess
     for _attempt in range(8):
-        ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros(1)]
-        t_off, e_off, w0, T = 0.0, 0.0, w_start, T0
+        ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros((3, 1))]
+        t_off, e_off, w0, T = 0.0, np.zeros((3, 1)), w_start, T0
         for _chunk in range(60):
             t, w, e = st.run(w0, T)
+            if np.max(w[0]) > x_head:
+                raise head_error(p, lam)
             ts.append(t_off + t); ws.append(w); es.append(e_off + e)
             down = np.nonzero(w[1] <= 0)[0]
             if down.size:
                 break
-            t_off, e_off, w0, T = t_off + T, e_off + e[-1], w[:, -1], 2 * T
+            if rest is not None and rest[1] > 0:
+                short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
+                if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
+                    raise creep_error(p, lam, rest)
+            t_off, e_off, w0, T = t_off + T, e_off + e[:, -1:], w[:, -1], 2 * T
         else:
             raise IntegrationError(lam, "no turning point found (v stayed > 0)")
-        t, w, e = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(es)
+        t, w, e = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(es, axis=1)
         k = np.nonzero(w[1, 1:] <= 0)[0][0]            # last point with v > 0 (0 is the start)
         # A first chunk coarser than the stroke could hide an earlier turn.
         t_lb = _t_lower_bound(p, lam, w[0, k + 1], f0)
@@ -339,33 +561,44 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     # Safeguarded Newton on the time d after grid point k where v = 0: the
     # bounce off a stiff gas spring (lam near lam_min) is too abrupt for
     # plain Newton, so keep the bracket [lo, hi] and bisect when Newton leaves it.
-    wk, tk, ek = w[:, k], t[k], e[k]
+    wk, tk, ek = w[:, k], t[k], e[:, k]
     lo, hi = 0.0, t[k + 1] - tk
     d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
-    last = math.inf
     for _newton in range(100):
         _, wd, ed = st.run(wk, d, end_only=True)
-        x, v, sx, sv = wd[:, -1]
+        x, v, _, sv = wd[:, -1]
         a = st.accel(x, v)
         delta = -v / a if a < 0 else math.inf
-        # Finish with a second-order Taylor step to v = 0 once its terms are
-        # small; near a stiff wall Sx changes fast, so require that of the
-        # Sx term too, else iterate on (to round-off at worst).
-        if abs(delta) <= 1e-6 * (tk + d):
-            dsv = float(st.dsv([x, v], [sx, sv], lam, st.pv))
-            if abs(dsv) * delta ** 2 <= 1e-8 * abs(sx) or abs(delta) <= 1e-13 * (tk + d) \
-                    or abs(delta) >= 0.5 * last:
-                break
-        last = abs(delta)
+        # Finish with a second-order Taylor step to v = 0 once it is short.
+        # Its error in x is about n (a delta^2)^2 / g, g the distance to the
+        # nearer head (over which the force changes), so require a delta^2 <<
+        # g as well as a short time: near a stiff wall the old stop on a
+        # slowly shrinking delta put x_max 3e-10 m off (n = 1.05, lam = 0.315
+        # on paper-eq3, 20% of the gap to the head).
+        gap = min(p.x_m - x, p.x_m + x)
+        if abs(delta) <= 1e-6 * (tk + d) and abs(a) * delta ** 2 <= 1e-6 * gap:
+            break
         lo, hi = (d, hi) if v > 0 else (lo, d)
         d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
     else:
         raise IntegrationError(lam, "Newton on the turning time did not converge")
     t_turn = tk + d + delta
     x_max = x + v * delta + 0.5 * a * delta ** 2
-    # At the turn dx_max/dlam = Sx(t_turn) (v = 0 there): Sx' = Sv, Sv' = dsv.
-    dx = sx + sv * delta + 0.5 * dsv * delta ** 2 if opts.sensitivities else math.nan
+    if x_max > x_head:
+        raise head_error(p, lam)
+    # dx_max/dlam from the energy balance at the turn, 0 = W(x_max; lam) -
+    # f_f (x_max - x0) - E_load(lam), differentiated in lam:
+    #     dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_load/dlam) / F(x_max)
+    # with W_kick and dE_load/dlam = int 2 c_e v Sv dt from the quadratures.
+    # Sx(t_turn) is the same number in exact arithmetic, but near the head
+    # Sx falls from O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of
+    # its value (n = 1.05; x0 near -x_m); this quotient kept 1e-8.
+    q = ek + ed[:, -1]
+    w_kick = q[1] + float(model.area(p) * model.pressure_kick(p, x)) * (x_max - x)
+    de_dlam = q[2] + 2 * p.c_e * v * sv * delta
+    dx = (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam)) \
+        if opts.sensitivities else math.nan
     keep = t < tk + d + delta
-    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(ek + ed[-1]), True,
+    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(ek[0] + ed[0, -1]), True,
                      np.append(t[keep], t_turn), np.append(w[0, keep], x_max),
                      np.append(w[1, keep], 0.0), st.calls)

@@ -17,8 +17,8 @@ class XmaxEvaluator:
     """Evaluates strokes for one parameter set, counting every integration.
 
     Results are cached by ``lam`` (a solver often asks for the value and the
-    derivative at the same point) and each stroke starts its horizon search
-    from the last turning time.
+    derivative at the same point), failures (``IntegrationError``) too, and
+    each stroke starts its horizon search from the last turning time.
 
     Attributes
     ----------
@@ -42,14 +42,22 @@ class XmaxEvaluator:
         lam = float(lam)
         r = self._cache.get(lam)
         if r is None:
-            r = simulate(self.p, lam, options=self.options, t_guess=self._t_guess)
-            self.n_sim += int(r.n_integrations > 0)    # the flat branch integrates nothing
-            self.log.append(r)
+            try:
+                r = simulate(self.p, lam, options=self.options, t_guess=self._t_guess)
+            except IntegrationError as exc:
+                # Cached too: solve's re-check and diagnosis ask again for the
+                # same lam, and a failing stroke can take CVODES 0.3 s.
+                r = exc
+            else:
+                self.n_sim += int(r.n_integrations > 0)    # the flat branch integrates nothing
+                self.log.append(r)
+                if r.moves:
+                    self._t_guess = r.t_turn
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[lam] = r
-            if r.moves:
-                self._t_guess = r.t_turn
+        if isinstance(r, IntegrationError):
+            raise r.with_traceback(None)
         return r
 
 

@@ -101,3 +101,10 @@ def test_cli_compare_subprocess():
     assert [r["method"] for r in doc["results"]] == list(le.METHODS)
     assert out.returncode == (0 if doc["all_converged"] else 1)
     assert "Traceback" not in out.stderr
+
+
+def test_tight_tol_is_confirmed_at_tighter_integrator_tolerances():
+    tight, loose = le.solve(EQ3, "newton", tol=1e-12), le.solve(EQ3, "newton", tol=1e-10)
+    assert tight.info["n_check"] == 1 and loose.info["n_check"] == 0
+    assert abs(tight.info["x_max_check"] - EQ3.x_s) <= 1e-12
+    assert tight.n_sim == len(tight.history) + 1      # the check stroke is counted

@@ -65,7 +65,8 @@ def test_ipopt_reports_its_iterations_and_strokes():
     assert r.info["ipopt_status"] == "Solve_Succeeded"
     assert r.iterations == r.info["ipopt_iter_count"] >= 1
     # history: every stroke integrated during the solve (the re-check is cached)
-    assert len(r.history) == r.n_sim
+    # plus the re-check at tighter tolerances that a tol of 1e-12 m needs
+    assert len(r.history) == r.n_sim - r.info["n_check"]
     assert r.history[0].lam == 2.0
     assert any(h.lam == r.lam for h in r.history)
     assert all(h.step is not None for h in r.history[:-1])
@@ -100,7 +101,7 @@ def test_shooting_counts_and_time():
     n_shoot = r.info["n_shooting_integrations"]
     # one stroke for T_guess at lam0, one for the first-turn check (reused by
     # the re-check), and the shooting's own integrations
-    assert r.n_sim == n_shoot + 2
+    assert r.n_sim == n_shoot + 2 + r.info["n_check"]
     assert len(r.history) == n_shoot and r.history[0].lam == 1.0
     assert r.iterations in (len(r.history) - 1, len(r.history) - 2)   # + the final residual check
     assert r.info["T"] == pytest.approx(reference.t_turn(BDC, r.lam), rel=1e-6)

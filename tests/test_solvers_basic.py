@@ -64,7 +64,7 @@ def test_heuristic_history_starts_at_lam0_and_counts(lam0):
     assert len(r.history) == r.iterations + 1
     # Every iterate is one stroke (none on the flat branch here); the
     # re-check of solve hits the evaluator's cache.
-    assert r.n_sim == len({h.lam for h in r.history})
+    assert r.n_sim - r.info["n_check"] == len({h.lam for h in r.history})
     # record() fills in the step between consecutive iterates.
     for a, b in zip(r.history, r.history[1:]):
         assert a.step == pytest.approx(b.lam - a.lam, abs=1e-15)
@@ -85,14 +85,14 @@ def test_heuristic_first_steps_follow_eqs_6_to_8():
 def test_scipy_counts_every_integration():
     r = le.solve(EQ3, "scipy", 1.0)
     # One solve_ivp call per evaluated lam (all move), plus the re-check by simulate.
-    assert r.n_sim == len(r.history) + 1
+    assert r.n_sim - r.info["n_check"] == len(r.history) + 1
     assert r.history[0].lam == EQ3.lam_min and r.history[1].lam == EQ3.lam_max
 
 
 def test_analytic_is_one_iterate():
     r = le.solve(BDC, "analytic", 1.0)
     assert len(r.history) == 1 and r.history[0].lam == r.lam
-    assert r.n_sim == 1                     # only the re-check integrates
+    assert r.n_sim - r.info["n_check"] == 1     # only the re-check integrates
 
 
 def test_scipy_with_generator_load_agrees_with_heuristic():

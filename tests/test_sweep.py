@@ -234,7 +234,7 @@ def test_warm_starts_save_strokes():
     assert t[2]["lam0"] == 2 * t[1]["lam"] - t[0]["lam"]
     cold = [le.solve(LOAD.replace(x_m=x)).n_sim for x in xs]
     assert sum(r["n_sim"] for r in t) < sum(cold)
-    assert max(r["n_sim"] for r in t[2:]) <= 3
+    assert max(r["n_sim"] for r in t[2:]) <= 3 + 1      # + the tight re-check at tol 1e-12
 
 
 def test_parallel_equals_serial(tmp_path):

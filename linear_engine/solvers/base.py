@@ -10,6 +10,7 @@ from .. import model
 
 from ..params import EngineParams, ParameterError
 from ..result import Iterate
+from ..simulate import HEAD_GAP, IntegrationError, SimResult, free_stroke_reaches_head
 from ..xmax import XmaxEvaluator
 
 
@@ -36,6 +37,27 @@ class Problem:
     def residual(self, lam: float) -> float:
         """``x_max(lam) - x_s``, m."""
         return self.ev(lam).x_max - self.p.x_s
+
+    def x_max(self, lam: float) -> tuple[float, SimResult | None]:
+        """``(x_max, stroke)`` at ``lam``; ``(x_limit, None)`` for a stroke without
+        a resolvable turning point whose supremum of ``x`` is known.
+
+        simulate raises ``IntegrationError`` with ``x_limit`` when the piston
+        comes within ``HEAD_GAP x_m`` of the kickback head (``x_limit = x_m``
+        to that precision: beyond ``x_s`` unless ``x_s`` itself lies that
+        close, so the root lies at a larger ``lam``) or when the load
+        overdamps the stroke (it creeps to its rest point ``x_limit``). Either
+        tells a bracketing method on which side the root lies. Any other
+        failure is raised.
+        """
+        try:
+            s = self.ev(lam)
+        except IntegrationError as exc:
+            if exc.x_limit is not None and \
+                    (not exc.reaches_head or self.p.x_s < self.p.x_m * (1.0 - HEAD_GAP)):
+                return exc.x_limit, None
+            raise
+        return s.x_max, s
 
 
 @dataclasses.dataclass
@@ -113,14 +135,50 @@ def flat_branch_start(prob: Problem) -> float:
     and ``dx_max/dlam = 0``: a derivative-based method cannot leave it. Start
     instead from the Newton step off the edge ``lam_f`` (the slope there is
     known without integrating, see :func:`flat_edge`), kept inside
-    ``[lam_min, lam_f)``. No stroke is integrated to decide this.
+    ``[lam_min, lam_f)``. No stroke is integrated to decide this. A start
+    whose stroke reaches the kickback head moves up toward ``lam_max``
+    (:func:`_off_the_head`; strokes are integrated for that only when
+    ``c_e > 0``).
     """
     p, lam0 = prob.p, prob.lam0
     lam_f, d_f = flat_edge(p)
     if lam0 < lam_f or not math.isfinite(lam_f):
-        return lam0
+        return _off_the_head(prob, lam0)
     lo = p.lam_min
     new = lam_f - (p.x0 - p.x_s) / d_f if d_f < 0 else math.nan
     if not lo < new < lam_f:
         new = 0.5 * (lo + lam_f) if lo < lam_f else lam0
-    return new
+    return _off_the_head(prob, new)
+
+
+def _reaches_head(prob: Problem, lam: float) -> bool:
+    """Whether the stroke at ``lam`` reaches the kickback head (see ``Problem.x_max``).
+
+    Decided without integrating unless ``c_e > 0`` and the load-free stroke does.
+    """
+    p = prob.p
+    if not float(model.force(p, p.x0, 0.0, lam)) > 0 or not free_stroke_reaches_head(p, lam):
+        return False
+    if p.c_e == 0:
+        return True
+    try:
+        prob.ev(lam)
+    except IntegrationError as exc:
+        return exc.reaches_head
+    return False
+
+
+def _off_the_head(prob: Problem, lam: float) -> float:
+    """``lam``, or if its stroke reaches the head, the first midpoint toward ``lam_max`` that does not.
+
+    A start there gives the derivative-based methods no usable value (the
+    stroke raises) and IPOPT stops at once with ``Invalid_Number_Detected``.
+    If even ``lam_max`` reaches the head, ``lam`` is returned: the method
+    then fails and ``solve`` reports the cause.
+    """
+    hi = prob.p.lam_max
+    for _ in range(60):
+        if lam >= hi or not _reaches_head(prob, lam):
+            return lam
+        lam = 0.5 * (lam + hi)
+    return lam

@@ -306,18 +306,23 @@ def _first_guess(prob: Problem, tau: np.ndarray):
     """(lam, T, xs, vs) on ``tau`` from one stroke at ``lam0`` (or a sine if it does not move)."""
     p = prob.p
     lam = min(max(prob.lam0, p.lam_min), p.lam_max)
-    s = prob.ev(prob.lam0)
+    try:
+        s = prob.ev(prob.lam0)
+    except IntegrationError as exc:
+        if exc.x_limit is None:
+            raise
+        s = None        # into the head, or creeping (Problem.x_max): no shape to stretch
     D = p.x_s - p.x0
-    if s.moves and s.t_turn > 0 and s.x_max > p.x0:
+    if s is not None and s.moves and s.t_turn > 0 and s.x_max > p.x0:
         # Stretch the stroke at lam0 so that it ends at x_s (same shape, same time).
         T = s.t_turn
         stretch = D / (s.x_max - p.x0)
         x = p.x0 + stretch * (np.interp(tau * T, s.t, s.x) - p.x0)
         v = stretch * np.interp(tau * T, s.t, s.v)
         return lam, T, x / p.x_m, np.maximum(v, 0.0) * T / p.x_m, True
-    # Flat branch at lam0: x = x0 + D (1 - cos(pi tau)) / 2, a half oscillation
-    # whose initial acceleration is the driving force (left gas + heat) at x0
-    # alone: a free-flight time estimate T = pi sqrt(m_s D / (2 F_drive)).
+    # Flat branch (or no turning point) at lam0: x = x0 + D (1 - cos(pi tau)) / 2,
+    # a half oscillation whose initial acceleration is the driving force (left
+    # gas + heat) at x0 alone: a free-flight time T = pi sqrt(m_s D / (2 F_drive)).
     terms = model.force_terms(p, p.x0, 0.0, 1.0)
     drive = float(terms["left"] + terms["heat"])
     T = math.pi * math.sqrt(p.m_s * D / (2.0 * drive))
@@ -336,7 +341,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
     p = prob.p
     tr = _transcription(opts.n_mesh, opts.degree, opts.scheme, opts.max_iter)
     lam_g, T_g, xs_g, vs_g, moved = _first_guess(prob, tr.tau)
-    x0_sim = prob.ev(prob.lam0).x_max
+    x0_sim = prob.x_max(prob.lam0)[0]
 
     sol, st, lams = _solve(tr, p, lam_g, T_g, xs_g, vs_g)
     ok = _status_ok(st, sol["resid"])
@@ -345,7 +350,8 @@ def run(prob: Problem, opts: Options) -> Outcome:
     info = {"ipopt_status": status, "ipopt_iter_count": int(st.get("iter_count", 0)),
             "n_mesh": opts.n_mesh, "degree": opts.degree, "scheme": opts.scheme,
             "T": sol["T"], "collocation_residual": sol["resid"],
-            "guess": "stroke at lam0" if moved else "sine with free-flight time (flat branch at lam0)",
+            "guess": "stroke at lam0" if moved else
+                     "sine with free-flight time (flat branch or no turning point at lam0)",
             "discretization_error": math.nan, "lam_refined": math.nan}
 
     history: list = []

@@ -82,7 +82,10 @@ def run(prob: Problem, opts: Options) -> Outcome:
         # Eq. 4 holds for every iterate, the start included.
         return Outcome(lam, 0, history,
                        failure=f"lam0 = {lam!r} lies outside [lam_min, lam_max] = [{lo}, {hi}]")
-    x = prob.ev(lam).x_max
+    # A stroke into the kickback head has x_max = x_m to within HEAD_GAP x_m,
+    # an overdamped one creeps to its rest point (Problem.x_max): Eqs. 6-8
+    # go on with that value.
+    x = prob.x_max(lam)[0]
     record(history, lam, x)
     for it in range(opts.max_iter + 1):
         r = x - x_s
@@ -106,7 +109,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
                            failure=f"step s = {step:.3g} lost in round-off at lam = {lam!r} with "
                                    f"|x_max - x_s| = {abs(r):.3g} m > tol = {prob.tol:g} m; "
                                    "x_max cannot resolve so tight a tol")
-        x_new = prob.ev(new).x_max
+        x_new = prob.x_max(new)[0]
         record(history, new, x_new)
         if (x_s - x) * (x_s - x_new) < 0:                       # Eq. 7
             step = step * abs(x_s - x_new) / abs(x - x_new)

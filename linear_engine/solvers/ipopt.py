@@ -90,8 +90,8 @@ def run(prob: Problem, opts: Options) -> Outcome:
     solver = ca.nlpsol("ipopt_lam", "ipopt", nlp,
                        {"ipopt": ip, "print_time": False, "error_on_fail": False,
                         "show_eval_warnings": False})
+    start, n_err = len(ev.log), len(ev.errors)     # the start's stroke (if any) is history too
     lam_start = flat_branch_start(prob)
-    start, n_err = len(ev.log), len(ev.errors)
     sol = solver(x0=lam_start, lbx=p.lam_min, ubx=p.lam_max, lbg=0.0, ubg=0.0)
     st = solver.stats()
     lam_out = float(sol["x"])

@@ -5,7 +5,9 @@ stroke's sensitivity equations (no finite differences), stepping in
 ``x_max`` falls strictly with ``lam`` where the piston moves, so every
 iterate tells on which side the root lies: the iterates keep a bracket
 inside ``[lam_min, lam_max]``, and a Newton step that leaves it (or a flat
-branch, where ``dr/dlam = 0``) is replaced by bisection. With
+branch, where ``dr/dlam = 0``, or a stroke into the kickback head or one
+that the load overdamps, which have no derivative but tell the side of the
+root, see ``Problem.x_max``) is replaced by bisection. With
 ``backend="casadi"`` CasADi's own ``rootfinder`` (plugin ``newton`` or
 ``kinsol``) does the iteration on the embeddable ``x_max`` Function instead.
 """
@@ -54,25 +56,34 @@ def run(prob: Problem, opts: Options) -> Outcome:
         return _run_casadi(prob, opts)
     p = prob.p
     lo, hi = p.lam_min, p.lam_max
-    lam, history = prob.lam0, []
+    lam, history, exits = prob.lam0, [], {}
     for it in range(opts.max_iter + 1):
-        s = prob.ev(lam)
-        record(history, lam, s.x_max)
-        r = s.x_max - p.x_s
+        x_max, s = prob.x_max(lam)          # s is None: into the head, or creeping (Problem.x_max)
+        record(history, lam, x_max)
+        r = x_max - p.x_s
         if abs(r) <= prob.tol:
             return Outcome(lam, it, history)
         if it == opts.max_iter:
             break
         # x_max falls with lam: r > 0 puts the root above lam.
         lo, hi = (lam, hi) if r > 0 else (lo, lam)
-        if s.moves:
+        if s is None:
+            new = None                      # no derivative there: bisect
+        elif s.moves:
             new = _step_in_mu(lam, r, s.dx_max_dlam)
         else:
             lam_f, d_f = flat_edge(p)
             hi = min(hi, lam_f)
             new = _step_in_mu(lam_f, p.x0 - p.x_s, d_f)
         if new is None or not lo < new < hi:
-            new = 0.5 * (lo + hi)
+            # The second Newton step out through lam_min (lam_max) evaluates
+            # that bound: if the root lies beyond it the bracket collapses
+            # there at once, where bisecting toward it took all max_iter = 50.
+            # (The first may be an overshoot: from lam0 = 1 with x0 = 0 it is.)
+            bound = p.lam_min if r < 0 else p.lam_max
+            exits[bound] = exits.get(bound, 0) + (s is not None and s.moves)
+            new = bound if exits[bound] >= 2 and bound in (lo, hi) and \
+                not any(h.lam == bound for h in history) else 0.5 * (lo + hi)
         if hi <= lo or new == lam:          # the bracket collapsed onto a bound
             return Outcome(lam, it + 1, history,
                            failure=f"the bracket collapsed at lam = {lam!r} before |x_max - x_s| <= tol")

@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 
 from .. import reference
 from ..params import EngineParams, ParameterError
-from ..simulate import IntegrationError
+from ..simulate import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
 from .base import Outcome, Problem, check_positive, check_positive_int, record
 
 __all__ = ["Options", "run", "x_max_scipy"]
@@ -55,6 +55,25 @@ def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
     f0 = float(reference.force(p, p.x0, lam))
     if f0 <= 0.0:
         return p.x0, 0.0, 0                   # flat branch: the piston never moves right
+    # The same limit as simulate (its HEAD_GAP): a stroke that comes that
+    # close to the head is reported, not integrated (DOP853 took 2.7 s to
+    # fail with "step size less than spacing" at n = 1.01, lam = 0.25).
+    free_passes = free_stroke_reaches_head(p, lam)
+    if free_passes and p.c_e == 0:
+        raise head_error(p, lam)
+    try:
+        x_max, t_turn, calls = _integrate_moving(p, lam, rtol, atol, f0)
+    except IntegrationError as exc:
+        if free_passes:                       # with a load that did not stop it in time
+            raise head_error(p, lam, f" ({exc.reason})") from None
+        raise
+    if x_max > p.x_m * (1.0 - HEAD_GAP):
+        raise head_error(p, lam)
+    return x_max, t_turn, calls
+
+
+def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | None,
+                      f0: float) -> tuple[float, float, int]:
     t_ff, v_scale = _scales(p, lam, f0)
     atol_x = DEFAULT_ATOL_REL * p.x_m if atol is None else atol
     atol_v = atol_x * v_scale / p.x_m
@@ -190,7 +209,13 @@ def run(prob: Problem, opts: Options) -> Outcome:
     calls = [0]
 
     def resid(lam: float) -> float:
-        x, _, n = _integrate(p, float(lam), opts.rtol, opts.atol)
+        try:
+            x, _, n = _integrate(p, float(lam), opts.rtol, opts.atol)
+        except IntegrationError as exc:
+            # x_max = x_m to within HEAD_GAP x_m: beyond x_s (as Problem.x_max).
+            if not (exc.reaches_head and p.x_s < p.x_m * (1.0 - HEAD_GAP)):
+                raise
+            x, n = p.x_m, 0
         calls[0] += n
         record(history, lam, x)
         return x - p.x_s
