@@ -555,6 +555,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except IntegrationError as exc:
         _print_error(str(exc))
         return EXIT_FAILED
+    except OSError as exc:             # e.g. a disk that fills up while writing
+        _print_error(f"{exc.filename or 'output'}: {exc.strerror or exc}")
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

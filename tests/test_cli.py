@@ -228,3 +228,14 @@ def test_process_console_script():
     code, out, err = run_process("simulate", "--lam", "1", "--preset", "nope", command=exe)
     assert code == 2
     assert_one_error_line(err, "preset", "nope")
+
+
+def test_an_os_error_while_writing_is_one_line_exit_1(capsys, monkeypatch, tmp_path):
+    from linear_engine import plotting
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device", str(tmp_path / "x.png"))
+    monkeypatch.setattr(plotting, "atomic_write", full)
+    code = cli.main(["simulate", "--lam", "1.04", "--plot", str(tmp_path / "x.png")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 1 and len(err) == 1 and "No space left" in err[0]
