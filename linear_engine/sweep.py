@@ -543,24 +543,6 @@ def _fingerprint(p: EngineParams, grid: Mapping[str, tuple], method: str, tol: f
     return hashlib.sha256(json.dumps(doc).encode()).hexdigest()[:16]
 
 
-def _check_solve_inputs(p: EngineParams, method: str, lam0, tol, options: Mapping[str, Any]):
-    from .solvers import options_of
-    cls = options_of(method)                      # ParameterError on an unknown method
-    valid = [f.name for f in dataclasses.fields(cls)]
-    for key in options:
-        if key not in valid:
-            raise ParameterError(key, options[key], f"unknown option of method {method!r}; "
-                                 f"valid: {', '.join(valid) or 'none'}")
-    cls(**options)                                # the option values' own rules
-    for key, value in (("lam0", lam0), ("tol", tol)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-                or not math.isfinite(value) or value <= 0:
-            raise ParameterError(key, value, "must be a finite number > 0")
-    if not p.lam_min <= lam0 <= p.lam_max:
-        raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
-                             f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
-
-
 def _local_cores() -> int:
     try:
         return max(1, len(os.sched_getaffinity(0)))
@@ -637,7 +619,7 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     KeyboardInterrupt
         Passed on after the workers are stopped; the CSV keeps every finished row.
     """
-    from .solvers import DEFAULT_TOL
+    from .solvers import DEFAULT_TOL, check_inputs
 
     t_start = time.perf_counter()
     if not isinstance(p, EngineParams):
@@ -646,7 +628,7 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     lam0 = solve_options.pop("lam0", 1.0)
     tol = solve_options.pop("tol", DEFAULT_TOL)
     sim_options = solve_options.pop("sim_options", None)
-    _check_solve_inputs(p, method, lam0, tol, solve_options)
+    check_inputs(p, method, lam0, tol, solve_options)
     if backend not in ("local", "dask"):
         raise ParameterError("backend", backend, "must be 'local' or 'dask'")
     if backend == "local":

@@ -9,6 +9,7 @@ import subprocess
 import sys
 
 import pytest
+from helpers import PREFIX, assert_one_error_line
 
 from linear_engine import EngineParams
 from linear_engine import cli
@@ -17,7 +18,6 @@ from linear_engine.simulate import IntegrationError, simulate
 EQ3 = EngineParams.from_preset("paper-eq3")
 BDC = EngineParams.from_preset("paper-bdc")
 RESULT_FIELDS = {"lam", "x_max", "t_turn", "dx_max_dlam", "energy_out", "moves", "t", "x", "v"}
-PREFIX = "linear-engine: error: "
 
 
 def run(capsys, *argv):
@@ -32,15 +32,6 @@ def run_process(*argv, command=None):
     command = command or [sys.executable, "-m", "linear_engine"]
     r = subprocess.run([*command, *argv], capture_output=True, text=True, timeout=60)
     return r.returncode, r.stdout, r.stderr
-
-
-def assert_one_error_line(err, *words):
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(PREFIX), err
-    for w in words:
-        assert w in lines[0], (w, err)
 
 
 # -- success ----------------------------------------------------------------------------

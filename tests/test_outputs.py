@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from helpers import PREFIX, assert_one_error_line
 
 import linear_engine as le
 from linear_engine import cli, plotting, reference
@@ -18,7 +19,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
 EQ3 = le.EngineParams.from_preset("paper-eq3")
 BDC = le.EngineParams.from_preset("paper-bdc")
-PREFIX = "linear-engine: error: "
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF", "svg": b"<?xml"}
 FIGURES = ("fig2_paper-eq3", "fig3_paper-eq3", "fig2_paper-bdc", "fig3_paper-bdc", "lam_star_xm")
 
@@ -55,15 +55,6 @@ def assert_figure(path: Path, fmt: str = "png"):
 def assert_no_temp_files(folder: Path):
     left = [p.name for p in Path(folder).iterdir() if p.name.startswith(".")]
     assert left == [], left
-
-
-def assert_one_error_line(err, *words):
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(PREFIX), err
-    for w in words:
-        assert w in lines[0], (w, err)
 
 
 def markdown_table(text: str, first_cell: str) -> list[dict]:

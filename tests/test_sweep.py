@@ -16,6 +16,7 @@ import time
 
 import numpy as np
 import pytest
+from helpers import PREFIX, assert_one_error_line
 
 import linear_engine as le
 from linear_engine import cli
@@ -25,7 +26,6 @@ EQ3 = le.EngineParams.from_preset("paper-eq3")
 LOAD = EQ3.replace(c_e=40.0)
 SMALL = {"q_in": [12.0, 18.0, 24.0], "x_m": [0.026, 0.03, 0.034, 0.04]}
 SMALL_ARGS = ["--grid", "q_in=12,18,24", "--grid", "x_m=0.026,0.03,0.034,0.04", "--set", "c_e=40"]
-PREFIX = "linear-engine: error: "
 TOL = le.solvers.DEFAULT_TOL
 
 
@@ -33,15 +33,6 @@ def run(capsys, *argv):
     code = cli.main([str(a) for a in argv])
     out, err = capsys.readouterr()
     return code, out, err
-
-
-def assert_one_error_line(err, *words):
-    assert "Traceback" not in err
-    lines = err.splitlines()
-    assert len(lines) == 1, err
-    assert lines[0].startswith(PREFIX), err
-    for w in words:
-        assert w in lines[0], (w, err)
 
 
 def same(a, b) -> bool:

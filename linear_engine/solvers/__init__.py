@@ -44,6 +44,30 @@ def options_of(method: str) -> type:
     return _module(method).Options
 
 
+def check_inputs(p: EngineParams, method: str, lam0, tol, options: dict):
+    """Validate ``solve``'s arguments; return the method's ``Options``.
+
+    Raises
+    ------
+    ParameterError
+        Naming the method, ``lam0``, ``tol`` or the option that breaks a rule.
+    """
+    mod = _module(method)
+    for key, value in (("lam0", lam0), ("tol", tol)):
+        if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+                or not math.isfinite(value) or value <= 0:
+            raise ParameterError(key, value, "must be a finite number > 0")
+    if not p.lam_min <= lam0 <= p.lam_max:
+        raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
+                             f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
+    valid = [f.name for f in dataclasses.fields(mod.Options)]
+    for key in options:
+        if key not in valid:
+            raise ParameterError(key, options[key], f"unknown option of method {method!r}; "
+                                 f"valid: {', '.join(valid) or 'none'}")
+    return mod.Options(**options)
+
+
 def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float = DEFAULT_TOL,
           *, sim_options: SimOptions | None = None, **options) -> SolveResult:
     """Find ``lam`` with ``x_max(lam) = x_s`` by ``method``.
@@ -78,20 +102,7 @@ def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float
         ``x0`` or ``x_s`` too near a head to be simulated
         (:func:`~linear_engine.simulate.check_resolvable`).
     """
-    mod = _module(method)
-    for key, value in (("lam0", lam0), ("tol", tol)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-                or not math.isfinite(value) or value <= 0:
-            raise ParameterError(key, value, "must be a finite number > 0")
-    if not p.lam_min <= lam0 <= p.lam_max:
-        raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
-                             f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
-    valid = [f.name for f in dataclasses.fields(mod.Options)]
-    for key in options:
-        if key not in valid:
-            raise ParameterError(key, options[key], f"unknown option of method {method!r}; "
-                                 f"valid: {', '.join(valid) or 'none'}")
-    opts = mod.Options(**options)
+    mod, opts = _module(method), check_inputs(p, method, lam0, tol, options)
     check_resolvable(p, target=True)
     prob = Problem(p, float(lam0), float(tol), XmaxEvaluator(p, sim_options))
 
