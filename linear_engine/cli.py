@@ -58,6 +58,9 @@ def _common_parser(preset_default: str | None = DEFAULT_PRESET) -> argparse.Argu
                    help="flat TOML file of key = value lines over the preset")
     g.add_argument("--set", dest="set_items", action="append", default=[], metavar="KEY=VALUE",
                    help="override one parameter (SI units; repeatable; applied after --params)")
+    g.add_argument("--sim", dest="sim_items", action="append", default=[], metavar="KEY=VALUE",
+                   help="an integrator option of SimOptions (repeatable), e.g. "
+                        "max_num_steps=500000, rtol=1e-13, method=bdf")
     g.add_argument("--json", action="store_true",
                    help="print one JSON document on stdout instead of a summary")
     return common
@@ -280,7 +283,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         writable_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
-    s = simulate(p, lam)
+    s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
         plot_file = stroke_figure(p, s, plot_file, fmt)
@@ -302,6 +305,23 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         ("moves", "yes" if s.moves else "no (net force at x0 <= 0: x_max = x0)"),
     ] + ([("plot", str(plot_file))] if plot_file is not None else []))
     return EXIT_OK
+
+
+def sim_options(args: argparse.Namespace):
+    """The ``SimOptions`` of ``--sim KEY=VALUE`` items (None without any)."""
+    import dataclasses
+    from .simulate import SimOptions
+    items = _parse_options(getattr(args, "sim_items", []))
+    if not items:
+        return None
+    valid = [f.name for f in dataclasses.fields(SimOptions)]
+    for key, value in items.items():
+        if key not in valid:
+            raise ParameterError(key, value, f"unknown integrator option; valid: {', '.join(valid)}")
+    try:
+        return SimOptions(**items)
+    except TypeError as exc:
+        raise ParameterError("--sim", " ".join(args.sim_items), str(exc)) from None
 
 
 def _solver_inputs(args) -> tuple[float, float | None]:
@@ -350,6 +370,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
     r = solve(p, args.method, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
+              sim_options=sim_options(args),
               **_parse_options(args.options))
     if args.json:
         print_json(r.to_dict(), p)
@@ -366,7 +387,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
-    c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol)
+    c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
+                sim_options=sim_options(args))
     plot_file = None
     if plot_dir is not None:
         from .plotting import convergence_figure
@@ -471,7 +493,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
-                      lam0=lam0, tol=DEFAULT_TOL if tol is None else tol, **options)
+                      lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
+                      sim_options=sim_options(args), **options)
     except ParameterError as exc:
         if exc.key in _SWEEP_KEYS:
             raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")

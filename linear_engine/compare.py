@@ -52,16 +52,19 @@ def reference_lam(p: EngineParams) -> float:
 
 
 def compare(p: EngineParams, lam0: float = 1.0, tol: float = DEFAULT_TOL,
-            methods: tuple = METHODS, options: dict | None = None) -> Comparison:
+            methods: tuple = METHODS, options: dict | None = None,
+            sim_options=None) -> Comparison:
     """Run ``methods`` from the same ``lam0`` with the same ``tol``.
 
     ``analytic`` is skipped where the closed form does not apply (``c_e > 0``).
-    ``options`` maps a method name to its keyword options.
+    ``options`` maps a method name to its keyword options; ``sim_options``
+    (a ``SimOptions``) applies to every method's strokes.
     """
     options = options or {}
     results: list[SolveResult] = []
     for m in methods:
         if m == "analytic" and p.c_e > 0:
             continue
-        results.append(solve(p, m, lam0=lam0, tol=tol, **options.get(m, {})))
+        results.append(solve(p, m, lam0=lam0, tol=tol, sim_options=sim_options,
+                             **options.get(m, {})))
     return Comparison(tuple(results), reference_lam(p), float(lam0), float(tol))

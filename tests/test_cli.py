@@ -230,3 +230,14 @@ def test_an_os_error_while_writing_is_one_line_exit_1(capsys, monkeypatch, tmp_p
     code = cli.main(["simulate", "--lam", "1.04", "--plot", str(tmp_path / "x.png")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "No space left" in err[0]
+
+
+def test_sim_options_reach_the_integrator(capsys):
+    assert cli.main(["solve", "--sim", "max_num_steps=3"]) == 1
+    out = capsys.readouterr().out
+    assert "CV_TOO_MUCH_WORK" in out and "--sim" in out
+    assert cli.main(["simulate", "--lam", "1.04", "--sim", "method=bdf", "--json"]) == 0
+    bdf = json.loads(capsys.readouterr().out)["x_max"]
+    assert bdf == pytest.approx(simulate(EQ3, 1.04).x_max, abs=1e-11)
+    assert cli.main(["simulate", "--lam", "1", "--sim", "bogus=1"]) == 2
+    assert_one_error_line(capsys.readouterr().err, "bogus", "unknown integrator option")

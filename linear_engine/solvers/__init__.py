@@ -26,7 +26,8 @@ __all__ = ["METHODS", "solve", "options_of"]
 METHODS = ("heuristic", "newton", "ipopt", "shooting", "collocation", "scipy", "analytic")
 _MODULE = {"scipy": "scipy_baseline"}
 
-_TRY_INTEGRATOR = ("try other integrator options (sim_options, e.g. a larger max_num_steps) "
+_TRY_INTEGRATOR = ("try other integrator options (sim_options; --sim on the command line; "
+                   "e.g. a larger max_num_steps) "
                    "or a narrower [lam_min, lam_max]")
 
 #: Default tolerance on |x_max - x_s|, m: ~10x the simulator's accuracy.
