@@ -120,8 +120,8 @@ def xmax_function(p: EngineParams, options: SimOptions | None = None,
                   evaluator: XmaxEvaluator | None = None) -> ca.Function:
     """``x_max(lam)`` (m) as a CasADi Function with its first derivative.
 
-    It embeds in MX graphs (``nlpsol``, ``rootfinder``); its Jacobian comes
-    from the same stroke's sensitivity equations. No second derivatives: use
+    It embeds in MX graphs (``nlpsol``, ``rootfinder``); its Jacobian is the
+    same stroke's ``dx_max_dlam`` (one integration for both). No second derivatives: use
     a quasi-Newton Hessian with it. The returned object holds the evaluator
     (``.ev``) whose ``n_sim`` counts the strokes integrated.
     """
