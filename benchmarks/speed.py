@@ -38,7 +38,6 @@ import statistics
 import sys
 import time
 
-import numpy as np
 
 import _common as C
 import linear_engine as le

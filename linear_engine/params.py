@@ -212,6 +212,19 @@ def _shown(key: Any) -> str:
     return key if isinstance(key, str) and key.isidentifier() else repr(key)
 
 
+def check_positive(key: str, value) -> None:
+    """``value`` is a finite real number > 0, or a ParameterError naming ``key``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) \
+            or not math.isfinite(value) or value <= 0:
+        raise ParameterError(key, value, "must be a finite number > 0")
+
+
+def check_int(key: str, value, low: int = 1) -> None:
+    """``value`` is an integer ``>= low``, or a ParameterError naming ``key``."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < low:
+        raise ParameterError(key, value, f"must be an integer >= {low}")
+
+
 def _check_keys(values: Mapping[str, Any]) -> None:
     valid = EngineParams.keys()
     for key in values:

@@ -24,7 +24,6 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import numbers
 import re
 
 import casadi as ca
@@ -106,17 +105,13 @@ class SimOptions:
     sensitivities: bool = True
 
     def __post_init__(self):
-        from .params import ParameterError
+        from .params import ParameterError, check_int, check_positive
         for key in ("rtol", "atol"):
-            v = getattr(self, key)
-            if not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-                raise ParameterError(key, v, "must be a finite number > 0")
+            check_positive(key, getattr(self, key))
         if self.method not in ("adams", "bdf"):
             raise ParameterError("method", self.method, "must be 'adams' or 'bdf'")
-        for key, low in (("n_grid", 4), ("max_num_steps", 1)):
-            v = getattr(self, key)
-            if isinstance(v, bool) or not isinstance(v, int) or v < low:
-                raise ParameterError(key, v, f"must be an integer >= {low}")
+        check_int("n_grid", self.n_grid, 4)
+        check_int("max_num_steps", self.max_num_steps, 1)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -352,10 +347,8 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         ``x0`` lies within ``HEAD_GAP x_m`` of the left head (see
         :func:`check_resolvable`).
     """
-    from .params import ParameterError
-    if isinstance(lam, bool) or not isinstance(lam, numbers.Real) \
-            or not math.isfinite(lam) or lam <= 0:
-        raise ParameterError("lam", lam, "must be a finite number > 0")
+    from .params import check_positive
+    check_positive("lam", lam)
     lam = float(lam)
     opts = options or SimOptions()
     f0 = float(model.force(p, p.x0, 0.0, lam))

@@ -65,7 +65,6 @@ import hashlib
 import io
 import json
 import math
-import numbers
 import os
 import queue as queue_mod
 import sys
@@ -76,7 +75,7 @@ from typing import Any, Callable, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from .params import EngineParams, ParameterError
+from .params import EngineParams, ParameterError, check_int
 
 __all__ = ["sweep", "parse_grid", "parse_grid_item", "read_sweep", "to_array", "SweepTable",
            "RESULT_COLUMNS", "columns"]
@@ -636,8 +635,7 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
             raise ParameterError("scheduler", scheduler, "needs backend 'dask'")
         if workers is None:
             workers = _local_cores()
-        if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
-            raise ParameterError("workers", workers, "must be an integer >= 1")
+        check_int("workers", workers, 1)
     elif scheduler is None:
         raise ParameterError("scheduler", None, "is required with backend 'dask' "
                              "(the address of a dask scheduler, e.g. tcp://host:8786)")

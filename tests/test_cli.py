@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import importlib
 import json
-import math
 import shutil
 import subprocess
 import sys
 
 import pytest
-from helpers import PREFIX, assert_one_error_line
+from helpers import assert_one_error_line
 
 from linear_engine import EngineParams
 from linear_engine import cli

@@ -9,7 +9,7 @@ import sys
 from pathlib import Path
 
 import pytest
-from helpers import PREFIX, assert_one_error_line
+from helpers import assert_one_error_line
 
 import linear_engine as le
 from linear_engine import cli, plotting, reference

@@ -16,7 +16,7 @@ import time
 
 import numpy as np
 import pytest
-from helpers import PREFIX, assert_one_error_line
+from helpers import assert_one_error_line
 
 import linear_engine as le
 from linear_engine import cli

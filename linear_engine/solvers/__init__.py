@@ -12,10 +12,9 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
-import numbers
 import time
 
-from ..params import EngineParams, ParameterError
+from ..params import EngineParams, ParameterError, check_positive
 from ..result import SolveResult
 from ..simulate import IntegrationError, SimOptions, check_resolvable, simulate
 from ..xmax import XmaxEvaluator
@@ -54,10 +53,8 @@ def check_inputs(p: EngineParams, method: str, lam0, tol, options: dict):
         Naming the method, ``lam0``, ``tol`` or the option that breaks a rule.
     """
     mod = _module(method)
-    for key, value in (("lam0", lam0), ("tol", tol)):
-        if isinstance(value, bool) or not isinstance(value, numbers.Real) \
-                or not math.isfinite(value) or value <= 0:
-            raise ParameterError(key, value, "must be a finite number > 0")
+    check_positive("lam0", lam0)
+    check_positive("tol", tol)
     if not p.lam_min <= lam0 <= p.lam_max:
         raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
                              f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")

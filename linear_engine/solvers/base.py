@@ -8,7 +8,8 @@ import casadi as ca
 
 from .. import model
 
-from ..params import EngineParams, ParameterError
+from ..params import EngineParams
+from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
 from ..result import Iterate
 from ..simulate import HEAD_GAP, IntegrationError, SimResult, free_stroke_reaches_head
 from ..xmax import XmaxEvaluator
@@ -93,19 +94,6 @@ def record(history: list, lam: float, x_max: float) -> None:
         prev = history[-1]
         history[-1] = dataclasses.replace(prev, step=lam - prev.lam)
     history.append(Iterate(float(lam), float(x_max)))
-
-
-def check_positive_int(name: str, value, low: int = 1) -> None:
-    """Validate an integer option (``ParameterError`` naming it otherwise)."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ParameterError(name, value, f"must be an integer >= {low}")
-
-
-def check_positive(name: str, value) -> None:
-    """Validate a finite positive number option."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) \
-            or not math.isfinite(value) or value <= 0:
-        raise ParameterError(name, value, "must be a finite number > 0")
 
 
 def flat_edge(p) -> tuple[float, float]:

@@ -66,7 +66,7 @@ import numpy as np
 from .. import model
 from ..params import EngineParams, ParameterError
 from ..simulate import IntegrationError
-from .base import Outcome, Problem, check_positive_int, record
+from .base import Outcome, Problem, check_int, record
 
 __all__ = ["Options", "run"]
 
@@ -107,13 +107,13 @@ class Options:
     estimate_error: bool = True
 
     def __post_init__(self):
-        check_positive_int("n_mesh", self.n_mesh, 2)
-        check_positive_int("degree", self.degree)
+        check_int("n_mesh", self.n_mesh, 2)
+        check_int("degree", self.degree)
         if self.degree > 9:
             raise ParameterError("degree", self.degree, "must be an integer <= 9")
         if self.scheme not in ("radau", "legendre"):
             raise ParameterError("scheme", self.scheme, "must be 'radau' or 'legendre'")
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
         if not isinstance(self.estimate_error, bool):
             raise ParameterError("estimate_error", self.estimate_error, "must be true or false")
 

@@ -37,7 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 
-from .base import Outcome, Problem, check_positive, check_positive_int, record
+from .base import Outcome, Problem, check_positive, check_int, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -64,7 +64,7 @@ class Options:
 
     def __post_init__(self):
         check_positive("s0", self.s0)
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
 
 
 def run(prob: Problem, opts: Options) -> Outcome:

@@ -40,7 +40,7 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from .base import (Outcome, Problem, check_positive, check_positive_int, flat_branch_start,
+from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start,
                    record)
 
 
@@ -64,7 +64,7 @@ class Options:
     tol: float | None = None
 
     def __post_init__(self):
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
         if isinstance(self.print_level, bool) or not isinstance(self.print_level, int) \
                 or not 0 <= self.print_level <= 12:
             raise ParameterError("print_level", self.print_level, "must be an integer in 0..12")

@@ -21,7 +21,7 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from .base import (Outcome, Problem, check_positive_int, flat_branch_start, flat_edge,
+from .base import (Outcome, Problem, check_int, flat_branch_start, flat_edge,
                    record)
 
 
@@ -44,7 +44,7 @@ class Options:
     plugin: str = "newton"
 
     def __post_init__(self):
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
         if self.backend not in ("own", "casadi"):
             raise ParameterError("backend", self.backend, "must be 'own' or 'casadi'")
         if self.plugin not in ("newton", "kinsol"):

@@ -27,7 +27,7 @@ from scipy.optimize import brentq
 from .. import reference
 from ..params import EngineParams, ParameterError
 from ..simulate import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
-from .base import Outcome, Problem, check_positive, check_positive_int, record
+from .base import Outcome, Problem, check_positive, check_int, record
 
 __all__ = ["Options", "run", "x_max_scipy"]
 
@@ -152,18 +152,12 @@ def x_max_scipy(p: EngineParams, lam: float, rtol: float = DEFAULT_RTOL,
     ParameterError
         On a bad ``lam``, ``rtol`` or ``atol``.
     """
-    _check_lam(lam)
+    check_positive("lam", lam)
     check_positive("rtol", rtol)
     if atol is not None:
         check_positive("atol", atol)
     x, t, _ = _integrate(p, float(lam), rtol, atol)
     return x, t
-
-
-def _check_lam(lam) -> None:
-    if isinstance(lam, bool) or not isinstance(lam, (int, float)) \
-            or not math.isfinite(lam) or lam <= 0:
-        raise ParameterError("lam", lam, "must be a finite number > 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -199,7 +193,7 @@ class Options:
         if self.lam_rtol < 4 * _EPS:
             raise ParameterError("lam_rtol", self.lam_rtol,
                                  f"must be >= 4 eps = {4 * _EPS:.3g} (brentq's minimum)")
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
 
 
 def run(prob: Problem, opts: Options) -> Outcome:

@@ -37,7 +37,7 @@ import numpy as np
 from .. import model
 from ..params import ParameterError
 from ..simulate import SimOptions
-from .base import Outcome, Problem, check_positive_int, flat_branch_start, record
+from .base import Outcome, Problem, check_int, flat_branch_start, record
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
@@ -60,7 +60,7 @@ class Options:
     plugin: str = "newton"
 
     def __post_init__(self):
-        check_positive_int("max_iter", self.max_iter)
+        check_int("max_iter", self.max_iter)
         if self.plugin not in ("newton", "kinsol"):
             raise ParameterError("plugin", self.plugin, "must be 'newton' or 'kinsol'")
 
