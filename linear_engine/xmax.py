@@ -61,6 +61,19 @@ class XmaxEvaluator:
         return r
 
 
+    def value(self, lam: float, field: str) -> float:
+        """``getattr(self(lam), field)``, or nan with the failure kept in ``errors``.
+
+        For CasADi callbacks: an exception would cross CasADi's C++ with a
+        traceback; nan makes the solver fail and the reason stays for the result.
+        """
+        try:
+            return getattr(self(lam), field)
+        except (ParameterError, IntegrationError) as exc:
+            self.errors.append(exc)
+            return math.nan
+
+
 class _Jacobian(ca.Callback):
     def __init__(self, name, ev: XmaxEvaluator, opts):
         ca.Callback.__init__(self)
@@ -74,11 +87,7 @@ class _Jacobian(ca.Callback):
         return 1
 
     def eval(self, arg):
-        try:
-            return [self.ev(float(arg[0])).dx_max_dlam]
-        except (ParameterError, IntegrationError) as exc:
-            self.ev.errors.append(exc)
-            return [math.nan]
+        return [self.ev.value(float(arg[0]), "dx_max_dlam")]
 
 
 class _Xmax(ca.Callback):
@@ -100,13 +109,7 @@ class _Xmax(ca.Callback):
         return "x_max"
 
     def eval(self, arg):
-        # An exception would cross CasADi's C++ with a traceback; return nan
-        # (the solver then fails) and keep the reason for the result.
-        try:
-            return [self.ev(float(arg[0])).x_max]
-        except (ParameterError, IntegrationError) as exc:
-            self.ev.errors.append(exc)
-            return [math.nan]
+        return [self.ev.value(float(arg[0]), "x_max")]
 
     def has_jacobian(self):
         return True

@@ -88,6 +88,14 @@ class Outcome:
     n_sim_extra: int = 0
 
 
+def history_since(ev: XmaxEvaluator, start: int) -> list:
+    """The strokes ``ev`` integrated since ``ev.log[start]``, as a solver history."""
+    history: list = []
+    for r in ev.log[start:]:
+        record(history, r.lam, r.x_max)
+    return history
+
+
 def record(history: list, lam: float, x_max: float) -> None:
     """Append an iterate, filling in the previous one's step."""
     if history:

@@ -41,7 +41,7 @@ import casadi as ca
 from ..params import ParameterError
 from ..xmax import xmax_function
 from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start,
-                   record)
+                   history_since)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -97,9 +97,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
     lam_out = float(sol["x"])
     if math.isfinite(lam_out):       # IPOPT relaxes bounds by ~1e-8: report inside them
         lam_out = min(max(lam_out, p.lam_min), p.lam_max)
-    history: list = []
-    for s in ev.log[start:]:
-        record(history, s.lam, s.x_max)
+    history = history_since(ev, start)
     status = st.get("return_status", "unknown")
     iters = int(st.get("iter_count", len(history)))
     failure = None

@@ -22,7 +22,7 @@ import casadi as ca
 from ..params import ParameterError
 from ..xmax import xmax_function
 from .base import (Outcome, Problem, check_int, flat_branch_start, flat_edge,
-                   record)
+                   history_since, record)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -120,9 +120,7 @@ def _run_casadi(prob: Problem, opts: Options) -> Outcome:
     rf = ca.rootfinder("newton_rf", opts.plugin, resid, rf_opts)
     sol = float(rf(flat_branch_start(prob)))     # Newton cannot leave the flat branch
     st = rf.stats()
-    history: list = []
-    for r in prob.ev.log[start:]:
-        record(history, r.lam, r.x_max)
+    history = history_since(prob.ev, start)
     return Outcome(sol, int(st.get("iter_count", len(history))), history,
                    failure=None if st.get("success", False) else
                    f"casadi rootfinder ({opts.plugin}) returned {st.get('return_status', 'failure')}",
