@@ -18,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 import linear_engine as le
+from linear_engine.result import jsonable
 
 #: Default output folder: ``benchmarks/out/`` next to this file (``out/`` is git-ignored).
 DEFAULT_OUT = Path(__file__).resolve().parent / "out"
@@ -95,27 +96,11 @@ def machine_line(m: dict) -> str:
             f"casadi {m['casadi']}, numpy {m['numpy']}, scipy {m['scipy']}")
 
 
-def clean(obj):
-    """``obj`` ready for strict JSON (nan/inf as None, numpy scalars as Python)."""
-    if isinstance(obj, (float, np.floating)):
-        obj = float(obj)
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return clean(obj.tolist())
-    if isinstance(obj, dict):
-        return {str(k): clean(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [clean(v) for v in obj]
-    return obj
-
-
 def write_json(out: Path, name: str, doc: dict) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     path = out / name
     tmp = path.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(clean(doc), indent=1, allow_nan=False) + "\n")
+    tmp.write_text(json.dumps(jsonable(doc), indent=1, allow_nan=False) + "\n")
     tmp.replace(path)
     return path
 

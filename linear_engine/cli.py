@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+from .result import jsonable
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
 
@@ -240,22 +241,11 @@ def writable_folder(key: str, folder: str | os.PathLike, value: str | None = Non
     return path
 
 
-def _jsonable(obj: Any) -> Any:
-    """``obj`` with non-finite floats as None (strict JSON has no NaN)."""
-    if isinstance(obj, float):
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
-
-
 def print_json(result_dict: dict, p: EngineParams) -> None:
     """One JSON document: the result's fields plus ``"params"``."""
     doc = dict(result_dict)
     doc["params"] = p.to_dict()
-    print(json.dumps(_jsonable(doc), allow_nan=False))
+    print(json.dumps(jsonable(doc), allow_nan=False))
 
 
 def print_summary(rows: Sequence[tuple[str, str]]) -> None:
@@ -434,7 +424,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
-        print(json.dumps(_jsonable(res), allow_nan=False))
+        print(json.dumps(jsonable(res), allow_nan=False))
         return EXIT_OK if res["all_converged"] else EXIT_FAILED
     paper = res["paper"]
     print(f"paper: lam = {paper['lam']}, kickback bore {paper['bore_m'] * 1e3:.6g} mm, "

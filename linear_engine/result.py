@@ -4,6 +4,8 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 
 @dataclasses.dataclass(frozen=True)
 class Iterate:
@@ -89,14 +91,20 @@ class SolveResult:
         """JSON-ready fields (history as a list of dicts; nan as None)."""
         d = dataclasses.asdict(self)
         d["power"], d["frequency"] = self.power, self.frequency
-        return _clean(d)
+        return jsonable(d)
 
 
-def _clean(obj):
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
+def jsonable(obj):
+    """``obj`` ready for strict JSON: nan/inf as None, NumPy scalars and arrays as Python."""
+    if isinstance(obj, (float, np.floating)):
+        obj = float(obj)
+        return obj if math.isfinite(obj) else None
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.ndarray):
+        return jsonable(obj.tolist())
     if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
+        return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
-        return [_clean(v) for v in obj]
+        return [jsonable(v) for v in obj]
     return obj
