@@ -11,14 +11,13 @@ import json
 import math
 import os
 import platform
-import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
 import linear_engine as le
-from linear_engine.result import jsonable
+from linear_engine.results import jsonable
 
 #: Default output folder: ``benchmarks/out/`` next to this file (``out/`` is git-ignored).
 DEFAULT_OUT = Path(__file__).resolve().parent / "out"
@@ -118,8 +117,3 @@ def pyplot():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     return plt
-
-
-def sim_module():
-    """The module ``linear_engine.simulate`` (the package attribute of that name is the function)."""
-    return sys.modules["linear_engine.simulate"]

@@ -74,7 +74,7 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     import casadi as ca
 
     from linear_engine import model
-    sim = C.sim_module()
+    from linear_engine import stroke as sim
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     y = ca.SX.sym("y", 2)

@@ -10,8 +10,9 @@ The public API lives here (design.md section 6)::
 """
 from . import reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .result import Iterate, SolveResult
-from .simulate import IntegrationError, SimOptions, SimResult, simulate
+from .results import Iterate, SolveResult
+from .limits import IntegrationError
+from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
 from .sweep import SweepTable, parse_grid, read_sweep, sweep
 from .sweep import to_array as sweep_to_array

@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .result import jsonable
+from .results import jsonable
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
 
@@ -258,7 +258,7 @@ def print_summary(rows: Sequence[tuple[str, str]]) -> None:
 # -- subcommands -----------------------------------------------------------------
 def cmd_simulate(args: argparse.Namespace) -> int:
     """``linear-engine simulate --lam L``: one stroke."""
-    from .simulate import simulate
+    from .stroke import simulate
 
     p = load_params(args)
     lam = parse_float("lam", args.lam, "must be a finite number > 0")
@@ -300,7 +300,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 def sim_options(args: argparse.Namespace):
     """The ``SimOptions`` of ``--sim KEY=VALUE`` items (None without any)."""
     import dataclasses
-    from .simulate import SimOptions
+    from .stroke import SimOptions
     items = _parse_options(getattr(args, "sim_items", []))
     if not items:
         return None
@@ -371,7 +371,7 @@ def cmd_solve(args: argparse.Namespace) -> int:
 
 def cmd_compare(args: argparse.Namespace) -> int:
     """``linear-engine compare``: every method from the same lam0."""
-    from .compare import PAPER_LAM, compare
+    from .comparison import PAPER_LAM, compare
     from .solvers import DEFAULT_TOL
 
     p = load_params(args)
@@ -418,7 +418,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
-    from .reproduce import reproduce
+    from .reproduction import reproduce
 
     out = writable_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
@@ -552,7 +552,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 # -- entry point -----------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``linear-engine`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
-    from .simulate import IntegrationError
+    from .stroke import IntegrationError
 
     parser = build_parser()
     try:

@@ -22,10 +22,10 @@ from typing import Sequence
 import numpy as np
 
 from . import model, reference
-from .compare import PAPER_LAM, Comparison
+from .comparison import PAPER_LAM, Comparison
 from .params import EngineParams, ParameterError
-from .result import SolveResult
-from .simulate import SimOptions, SimResult, simulate
+from .results import SolveResult
+from .stroke import SimOptions, SimResult, simulate
 
 __all__ = ["FORMATS", "convergence_figure", "fig2_figure", "fig3_figure", "stroke_figure",
            "lam_star_figure", "lam_star_curves", "figure_path", "atomic_write",
@@ -169,7 +169,7 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
     Parameters
     ----------
     comparison : Comparison
-        From :func:`linear_engine.compare.compare`.
+        From :func:`linear_engine.comparison.compare`.
     p : EngineParams
         The parameters it was run on (for ``x_s``).
     path : str or Path
@@ -179,7 +179,7 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
     Iterate 0 is each method's start; ``x_max`` is what each method's history
     holds (nan, so not drawn, where a method has none, e.g. collocation's
     inner iterates), except at the final iterate, where it is ``solve``'s
-    re-check with :func:`~linear_engine.simulate.simulate`, so that a method
+    re-check with :func:`~linear_engine.stroke.simulate`, so that a method
     that believes it hit ``x_s`` exactly is shown at its true error. Where
     the closed form does not apply (``c_e > 0``) the reference ``lam`` is
     that of the converged method with the smallest residual. Values at or
@@ -348,7 +348,7 @@ def stroke_figure(p: EngineParams, sim: SimResult | float, path, fmt: str | None
     ----------
     p : EngineParams
     sim : SimResult or float
-        The stroke (from :func:`~linear_engine.simulate.simulate`), or a bore
+        The stroke (from :func:`~linear_engine.stroke.simulate`), or a bore
         scale ``lam`` to simulate on a fine output grid.
     path : str or Path
     fmt : {"png", "pdf", "svg"}, optional

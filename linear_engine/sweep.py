@@ -533,7 +533,7 @@ def to_array(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
 # -- the sweep -----------------------------------------------------------------------------------------
 def _fingerprint(p: EngineParams, grid: Mapping[str, tuple], method: str, tol: float,
                  options: Mapping[str, Any], sim_options) -> str:
-    from .simulate import SimOptions
+    from .stroke import SimOptions
     doc = {"params": {k: repr(v) for k, v in p.to_dict().items() if k not in grid},
            "grid": [[k, [repr(v) for v in vals]] for k, vals in grid.items()],
            "method": method, "tol": repr(float(tol)),

@@ -8,7 +8,7 @@ import math
 import casadi as ca
 
 from .params import EngineParams, ParameterError
-from .simulate import IntegrationError, SimOptions, SimResult, simulate
+from .stroke import IntegrationError, SimOptions, SimResult, simulate
 
 __all__ = ["XmaxEvaluator", "xmax_function"]
 

@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 
 import linear_engine as le
-from linear_engine.compare import compare
+from linear_engine.comparison import compare
 from linear_engine.plotting import convergence_figure
 
 out_dir = Path(sys.argv[1] if len(sys.argv) > 1 else "compare-out")

@@ -15,7 +15,7 @@ Copy this file to start your own study; the pieces are in
 """
 import sys
 
-from linear_engine.reproduce import reproduce
+from linear_engine.reproduction import reproduce
 
 out_dir = sys.argv[1] if len(sys.argv) > 1 else "paper-figures"
 fmt = sys.argv[2] if len(sys.argv) > 2 else "png"

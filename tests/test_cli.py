@@ -1,7 +1,6 @@
 """The ``linear-engine`` command: in-process through ``main`` and as a real process."""
 from __future__ import annotations
 
-import importlib
 import json
 import shutil
 import subprocess
@@ -11,8 +10,8 @@ import pytest
 from helpers import assert_one_error_line
 
 from linear_engine import EngineParams
-from linear_engine import cli
-from linear_engine.simulate import IntegrationError, simulate
+from linear_engine import cli, stroke
+from linear_engine.stroke import IntegrationError, simulate
 
 EQ3 = EngineParams.from_preset("paper-eq3")
 BDC = EngineParams.from_preset("paper-bdc")
@@ -113,7 +112,7 @@ def test_simulate_piston_does_not_move(capsys):
 def test_integration_error_exit_1(capsys, monkeypatch):
     def failing(p, lam, **kw):
         raise IntegrationError(lam, "CV_TOO_MUCH_WORK")
-    monkeypatch.setattr(importlib.import_module("linear_engine.simulate"), "simulate", failing)
+    monkeypatch.setattr(stroke, "simulate", failing)
     code, out, err = run(capsys, "simulate", "--lam", "1.2")
     assert code == 1 and out == ""
     assert_one_error_line(err, "lam = 1.2", "CV_TOO_MUCH_WORK")

@@ -15,7 +15,7 @@ import pytest
 
 import linear_engine as le
 from linear_engine import reference
-from linear_engine.simulate import HEAD_GAP, IntegrationError
+from linear_engine.limits import HEAD_GAP, IntegrationError
 from linear_engine.solvers.base import flat_edge
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")

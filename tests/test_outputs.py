@@ -13,7 +13,7 @@ from helpers import assert_one_error_line
 
 import linear_engine as le
 from linear_engine import cli, plotting, reference
-from linear_engine.compare import PAPER_LAM, compare
+from linear_engine.comparison import PAPER_LAM, compare
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
@@ -140,7 +140,7 @@ def test_report_detail_tables_match(reproduced):
 
 
 def test_reproduce_python_api_returns_the_numbers(tmp_path):
-    from linear_engine.reproduce import reproduce
+    from linear_engine.reproduction import reproduce
     res = reproduce(tmp_path / "r", "svg")
     assert res["format"] == "svg"
     for name in FIGURES:
@@ -257,9 +257,9 @@ def _forbid(monkeypatch):
     """Make every computation fail loudly: the check must come first."""
     def boom(*a, **k):
         raise AssertionError("computed before checking the output folder")
-    import importlib
-    for mod in ("simulate", "compare", "reproduce"):
-        monkeypatch.setattr(importlib.import_module(f"linear_engine.{mod}"), mod, boom)
+    from linear_engine import comparison, reproduction, stroke
+    for mod, name in ((stroke, "simulate"), (comparison, "compare"), (reproduction, "reproduce")):
+        monkeypatch.setattr(mod, name, boom)
 
 
 @pytest.mark.parametrize("argv, target", [

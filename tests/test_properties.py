@@ -24,7 +24,7 @@ from scipy.interpolate import CubicSpline
 
 import linear_engine as le
 from linear_engine import reference
-from linear_engine.simulate import HEAD_GAP, IntegrationError
+from linear_engine.limits import HEAD_GAP, IntegrationError
 
 X_TOL = 1e-10          # m, simulate's x_max against the closed form
 D_RTOL = 1e-7          # relative, dx_max/dlam against the closed form

@@ -8,7 +8,7 @@ from scipy.integrate import quad, solve_ivp
 
 import linear_engine as le
 from linear_engine import reference
-from linear_engine.simulate import IntegrationError, SimOptions, simulate
+from linear_engine.stroke import IntegrationError, SimOptions, simulate
 from linear_engine.xmax import XmaxEvaluator, xmax_function
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")

@@ -169,7 +169,7 @@ def test_failing_points_are_rows_and_the_sweep_goes_on(capsys, tmp_path):
 
 
 def test_integration_error_is_a_row(monkeypatch):
-    from linear_engine.simulate import IntegrationError
+    from linear_engine.stroke import IntegrationError
     real = le.solve
 
     def flaky(p, method, **kw):

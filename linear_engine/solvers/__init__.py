@@ -15,8 +15,9 @@ import math
 import time
 
 from ..params import EngineParams, ParameterError, check_positive
-from ..result import SolveResult
-from ..simulate import IntegrationError, SimOptions, check_resolvable, simulate
+from ..results import SolveResult
+from ..limits import IntegrationError, check_resolvable
+from ..stroke import SimOptions, simulate
 from ..xmax import XmaxEvaluator
 from .base import Outcome, Problem
 
@@ -98,7 +99,7 @@ def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float
     ParameterError
         On an unknown method or option, a bad ``lam0``/``tol``/option value, or
         ``x0`` or ``x_s`` too near a head to be simulated
-        (:func:`~linear_engine.simulate.check_resolvable`).
+        (:func:`~linear_engine.stroke.check_resolvable`).
     """
     mod, opts = _module(method), check_inputs(p, method, lam0, tol, options)
     check_resolvable(p, target=True)

@@ -10,8 +10,9 @@ from .. import model
 
 from ..params import EngineParams
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
-from ..result import Iterate
-from ..simulate import HEAD_GAP, IntegrationError, SimResult, free_stroke_reaches_head
+from ..results import Iterate
+from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
+from ..stroke import SimResult
 from ..xmax import XmaxEvaluator
 
 

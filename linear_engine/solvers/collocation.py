@@ -65,7 +65,7 @@ import numpy as np
 
 from .. import model
 from ..params import EngineParams, ParameterError
-from ..simulate import IntegrationError
+from ..limits import IntegrationError
 from .base import Outcome, Problem, check_int, record
 
 __all__ = ["Options", "run"]

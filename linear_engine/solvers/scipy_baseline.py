@@ -26,7 +26,7 @@ from scipy.optimize import brentq
 
 from .. import reference
 from ..params import EngineParams, ParameterError
-from ..simulate import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
+from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
 from .base import Outcome, Problem, check_positive, check_int, record
 
 __all__ = ["Options", "run", "x_max_scipy"]

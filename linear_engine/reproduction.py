@@ -5,7 +5,7 @@ starts ``lam0 = 1`` and ``2`` on both presets (``paper-eq3``: Eq. 3 as
 printed; ``paper-bdc``: ``p_l`` read at ``x = +x_s``), draws Fig. 2 (a, b)
 and Fig. 3 of each, the ``lam*(x_m)`` figure, and writes ``report.md``.
 Every number in the report is computed by the run, except the paper's own
-``lam = 1.461`` (:data:`linear_engine.compare.PAPER_LAM`) and the bore it
+``lam = 1.461`` (:data:`linear_engine.comparison.PAPER_LAM`) and the bore it
 implies, ``PAPER_LAM * b_l``.
 """
 from __future__ import annotations
@@ -15,7 +15,7 @@ import os
 from pathlib import Path
 
 from . import plotting, reference
-from .compare import PAPER_LAM
+from .comparison import PAPER_LAM
 from .params import EngineParams, ParameterError
 from .solvers import DEFAULT_TOL, options_of, solve
 

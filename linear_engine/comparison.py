@@ -6,7 +6,7 @@ import math
 
 from . import reference
 from .params import EngineParams
-from .result import SolveResult
+from .results import SolveResult
 from .solvers import DEFAULT_TOL, METHODS, solve
 
 __all__ = ["Comparison", "compare", "PAPER_LAM"]
