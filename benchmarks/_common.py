@@ -35,7 +35,7 @@ def cases(quick: bool = False) -> dict[str, le.EngineParams]:
     eq3 = le.EngineParams.from_preset("paper-eq3")
     out = {"paper-eq3": eq3, "paper-bdc": le.EngineParams.from_preset("paper-bdc")}
     if not quick:
-        # x0 != -x_s and p_r_at != -x_s: off the symmetry of the presets (design.md section 5).
+        # x0 != -x_s and p_r_at != -x_s: off the symmetry of the presets (docs/numerics.md).
         out["non-symmetric"] = eq3.replace(x0=-0.015, x_s=0.02, p_r_at=0.005, q_in=12.0)
         # A linear generator load: the closed form does not hold (it needs c_e = 0).
         out["generator-load"] = eq3.replace(c_e=40.0)

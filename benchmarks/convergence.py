@@ -355,7 +355,7 @@ def main(argv=None) -> int:
         o = overall["collocation"]["order_vs_own_limit"]
         print(f"  collocation against its own limit (the discrete root), all cases: q = {_q(o)}")
     print("  Each iterate of heuristic/newton/ipopt/shooting/scipy is one stroke: per iterate = "
-          "per simulation.\n  design.md expects about 2 for newton and shooting and about 1.34 "
+          "per simulation.\n  docs/numerics.md expects about 2 for newton and shooting and about 1.34 "
           "(per evaluation) for the heuristic.")
     if "heuristic" in methods:
         print("  The heuristic's q on its running best falls below 1: the Eq. 8 step after each "

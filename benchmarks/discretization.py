@@ -8,7 +8,7 @@ in 2, 3, 4,
 Radau IIA (the default scheme; expected order ``2d - 1``) and
 Gauss-Legendre (expected ``2d``), against the closed-form ``lam*``. The
 cases are off the symmetry of the presets, where a time-symmetric scheme is
-exact at any mesh (design.md section 5): the non-symmetric case of the
+exact at any mesh (docs/numerics.md): the non-symmetric case of the
 convergence benchmark (paper-eq3 with x0=-0.015, x_s=0.02, p_r_at=0.005,
 q_in=12.0) and paper-eq3 with ``x0 = 0``.
 

@@ -1,6 +1,6 @@
 """linear_engine: the kickback bore scale of a free-piston linear generator.
 
-The public API lives here (design.md section 6)::
+The public API lives here::
 
     import linear_engine as le
     p = le.EngineParams.from_preset("paper-eq3")

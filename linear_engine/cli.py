@@ -1,4 +1,4 @@
-"""The ``linear-engine`` command (design.md section 6).
+"""The ``linear-engine`` command.
 
 Every subcommand takes the shared options of :func:`_common_parser`
 (``--preset``, ``--params``, ``--set``, ``--json``) and is one function
@@ -404,7 +404,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print("  ".join(cell.rjust(w) if i else cell.ljust(w)
                         for i, (cell, w) in enumerate(zip(row, widths))))
     if math.isfinite(ref):
-        print(f"closed-form reference lam* = {ref:.13f} (design.md section 3)")
+        print(f"closed-form reference lam* = {ref:.13f} (docs/reference.md)")
     for r in c.results:
         if not r.converged:
             print(f"{r.method}: {r.message}")

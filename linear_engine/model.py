@@ -1,4 +1,4 @@
-"""The generalized Eq. 3 (design.md section 2) as CasADi SX expressions.
+"""The generalized Eq. 3 (docs/model.md, "Keys") as CasADi SX expressions.
 
 The model holds no numbers. Every function takes ``p``, anything with the
 attributes of :class:`~linear_engine.params.EngineParams` — an

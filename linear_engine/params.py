@@ -47,7 +47,7 @@ class ParameterError(ValueError):
 
 @dataclasses.dataclass(frozen=True)
 class EngineParams:
-    """Parameters of one left-to-right stroke (design.md section 2), SI units.
+    """Parameters of one left-to-right stroke (docs/model.md, "Keys"), SI units.
 
     Attributes
     ----------
@@ -203,7 +203,7 @@ class EngineParams:
 
     @property
     def lam_bound(self) -> float:
-        """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (design.md section 4)."""
+        """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (docs/reference.md)."""
         return math.sqrt(self.p_l / self.p_r)
 
 

@@ -1,4 +1,4 @@
-"""The exact reference of design.md section 3, in NumPy/SciPy only.
+"""The exact reference of docs/reference.md, in NumPy/SciPy only.
 
 With ``c_e = 0`` every force of the generalized Eq. 3 depends on ``x`` alone
 and is a power law, so the work ``W(x; lam) = int_{x0}^{x} F dx'`` is closed
@@ -196,7 +196,7 @@ def lam_star(p: EngineParams) -> float:
     """The bore scale whose stroke turns exactly at ``x_s`` (closed form).
 
     ``lam*^2 = (W_left + W_heat - f_f (x_s - x0)) / W_kick(lam = 1)`` over
-    ``[x0, x_s]`` (design.md section 3).
+    ``[x0, x_s]`` (docs/reference.md).
 
     Parameters
     ----------

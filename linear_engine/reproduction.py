@@ -161,7 +161,7 @@ def _report(res: dict, out: Path) -> str:
           f"- Iterations are the heuristic's steps until `|x_max - x_s| <= tol = {tol:g} m` "
           f"(a stopping rule the paper does not give), with initial step `s0 = {s0:g}` "
           "(the paper gives none; this project's default). Each step is one stroke.",
-          "- The closed-form `lam*` is `linear_engine.reference.lam_star` (design.md section 3).",
+          "- The closed-form `lam*` is `linear_engine.reference.lam_star` (docs/reference.md).",
           ""]
     for name, d in presets.items():
         L += [f"### {name}: {d['reading']}", "",
@@ -178,7 +178,7 @@ def _report(res: dict, out: Path) -> str:
         L += ["## Why Eq. 3 as printed cannot give the paper's value", "",
               f"With `p_l` at `x = 0` (Eq. 3 as printed) `lam* < sqrt(p_l/p_r) = "
               f"{eq3['lam_bound']:.5g}` for every `x_m > x_s` and both `x0 = -x_s` and `x0 = 0` "
-              f"(design.md section 4); over `x_m` in `(x_s, {st['x_m_max']:g}]` m the largest "
+              f"(docs/reference.md, 'Why the printed Eq. 3 cannot give 1.461'); over `x_m` in `(x_s, {st['x_m_max']:g}]` m the largest "
               f"`lam*` of either is {st['eq3_max']:.5g}. Reading `p_l` at the left bottom dead "
               f"centre `x = +x_s` gives `lam*` between {st['bdc_min_cr3_20']:.4f} and "
               f"{st['bdc_max_cr3_20']:.4f} for compression ratios 3-20, and "

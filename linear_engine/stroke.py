@@ -6,7 +6,7 @@ CasADi's automatic differentiation of the model), in time scaled by the
 horizon ``T`` so that one integrator, built once on symbolic parameters,
 serves every parameter set, ``lam`` and horizon.
 
-The turning point is found without integrator events (design.md section 5):
+The turning point is found without integrator events (docs/numerics.md):
 integrate on a grid until ``v`` changes sign from + to -, then Newton on the
 time ``d`` after the last grid point where ``v > 0`` (``dv/dt = F/m_s`` is
 known from the state, so each step is one short integration), and a final

@@ -2,7 +2,7 @@
 
 Discretizations are judged on non-symmetric cases: with x0 = -x_s and
 f_f = c_e = 0 the force is odd in x at lam*, and any time-symmetric scheme
-(Gauss-Legendre) is then exact at every mesh (design.md section 5). Radau,
+(Gauss-Legendre) is then exact at every mesh (docs/numerics.md). Radau,
 the default, is not time-symmetric, so paper-bdc and paper-eq3 test it too.
 """
 import math

@@ -136,7 +136,7 @@ def test_friction_alone_has_no_energy_out():
     p = EQ3.replace(f_f=100.0)
     r = le.solve(p, "newton")
     assert r.converged and r.energy_out == 0.0 and r.power == 0.0
-    assert r.lam == pytest.approx(0.98573580422, abs=1e-10)          # design.md section 3
+    assert r.lam == pytest.approx(0.98573580422, abs=1e-10)          # docs/reference.md
     assert r.lam == pytest.approx(ref_lam(p), abs=1e-9)
 
 

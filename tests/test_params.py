@@ -323,7 +323,7 @@ def test_unknown_preset():
     assert all(name in e.rule for name in PRESETS)
 
 
-# design.md section 2 (paper values and defaults) and section 4 (paper-bdc).
+# docs/model.md, "Keys" (paper values and defaults) and docs/reference.md (paper-bdc).
 PAPER = dict(b_l=0.05, p_l=225000.0, p_r=120000.0, q_in=18.0, x_s=0.0225, n=1.33,
              m_s=2.0, f_f=0.0, c_e=0.0)
 

@@ -1,6 +1,6 @@
 """Properties over the whole physically valid parameter space (Hypothesis).
 
-Every key of design.md section 2 is drawn within its rule (log-uniform over
+Every key of docs/model.md, "Keys" is drawn within its rule (log-uniform over
 orders of magnitude where it has a scale), with ``lam_min < lam* < lam_max``
 around the closed-form root, so that the piston moves at the root
 (``F(x0) > 0`` there). The properties: simulate equals the closed form or

@@ -1,4 +1,4 @@
-"""The exact reference (linear_engine.reference) against design.md section 3
+"""The exact reference (linear_engine.reference) against docs/reference.md
 and against an independent SciPy DOP853 integration of Eq. 3."""
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ from linear_engine import reference as ref
 EQ3 = EngineParams.from_preset("paper-eq3")
 BDC = EngineParams.from_preset("paper-bdc")
 
-# design.md section 3, "Known values".
+# docs/reference.md, "Known values".
 KNOWN_LAM_STAR = [
     ("eq3", EQ3, 1.0404056387532),
     ("eq3-x0=0", EQ3.replace(x0=0.0), 0.50659404635),
@@ -85,7 +85,7 @@ def test_x_max_at_lam_star_is_x_s(name, p, expected):
 
 
 def test_lam_star_below_bound_for_printed_eq3():
-    # design.md section 4: the printed Eq. 3 cannot reach 1.461.
+    # docs/reference.md, "Why the printed Eq. 3 cannot give 1.461".
     for x_m in (0.023, 0.0275, 0.04, 0.1):
         for x0 in (0.0, -EQ3.x_s):
             assert ref.lam_star(EQ3.replace(x_m=x_m, x0=x0)) < EQ3.lam_bound

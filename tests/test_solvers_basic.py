@@ -20,7 +20,7 @@ BDC = le.EngineParams.from_preset("paper-bdc")
 METHODS = ("heuristic", "scipy", "analytic")
 
 # Non-symmetric cases: direct collocation and friends can be accidentally
-# exact on the symmetric preset (design.md section 5).
+# exact on the symmetric preset (docs/numerics.md).
 CASES = {
     "paper-eq3": EQ3,
     "paper-bdc": BDC,
@@ -238,7 +238,7 @@ def _order(errors, lo=1e-10, hi=1e-2):
 @pytest.mark.parametrize("name", ("paper-eq3", "paper-bdc"))
 @pytest.mark.parametrize("lam0", (1.0, 2.0))
 def test_heuristic_order_of_convergence(name, lam0):
-    # design.md section 4: about 1.34 per evaluation ((1 + sqrt 2)^(1/3) for
+    # docs/numerics.md, "The heuristic's order": about 1.34 per evaluation ((1 + sqrt 2)^(1/3) for
     # the Eq. 7, Eq. 7, Eq. 8 cycle); measured here 1.32-1.37.
     p = CASES[name]
     r = le.solve(p, "heuristic", lam0, tol=1e-13)

@@ -1,4 +1,4 @@
-"""Method ``"analytic"``: the closed form of design.md section 3, no iteration.
+"""Method ``"analytic"``: the closed form of docs/reference.md, no iteration.
 
 ``lam*^2 = (W_left + W_heat - f_f (x_s - x0)) / W_kick(lam = 1)`` over
 ``[x0, x_s]`` (:func:`linear_engine.reference.lam_star`). It holds only for
@@ -41,4 +41,4 @@ def run(prob: Problem, opts: Options) -> Outcome:
     if not p.lam_min <= lam <= p.lam_max:
         failure = (f"root outside bounds: the closed-form lam* = {lam!r} lies outside "
                    f"[lam_min, lam_max] = [{p.lam_min}, {p.lam_max}]")
-    return Outcome(lam, 0, history, failure=failure, info={"formula": "design.md section 3"})
+    return Outcome(lam, 0, history, failure=failure, info={"formula": "docs/reference.md"})

@@ -36,7 +36,7 @@ again on ``2 n_mesh`` intervals, warm-started, and ``info`` reports
 the returned ``lam(n)``); when that, times ``|dx_max/dlam|``, exceeds ``tol``
 the result says to raise ``n_mesh`` or ``degree``.
 
-Symmetry accident (design.md section 5, measured here). With ``x0 = -x_s``
+Symmetry accident (docs/numerics.md, measured here). With ``x0 = -x_s``
 and ``f_f = c_e = 0`` (both presets, paper-eq3 *and* paper-bdc: ``p_l_at``
 does not matter) the net force at ``lam*`` is odd in ``x``, ``lam*^2`` is
 the ratio of the ``(x_m + x)^-n`` and ``(x_m - x)^-n`` coefficients, and the
@@ -332,7 +332,7 @@ def _first_guess(prob: Problem, tau: np.ndarray):
 
 
 def _status_ok(st: dict, resid: float) -> bool:
-    # nlpsol does not raise on failure (design.md section 5): check both the
+    # nlpsol does not raise on failure (docs/numerics.md): check both the
     # status and the residual of the collocation equations ourselves.
     return bool(st.get("success", False)) and resid <= 1e-8
 

@@ -11,7 +11,7 @@ From ``lam_0``, for ``j = 0, 1, 2, ...``::
 
 Eq. 7 is a secant step from ``lam_{j+1}`` back across the root; Eq. 8 keeps
 the step. Run on an accurate ``x_max`` the two alternate and the iteration
-converges with an order of about 1.34 per evaluation (design.md section 4).
+converges with an order of about 1.34 per evaluation (docs/numerics.md, "The heuristic's order").
 
 The paper gives no initial step, no stopping rule and nothing that keeps
 ``lam`` inside its own bounds (Eq. 4). What is added here, and only this:

@@ -114,7 +114,7 @@ def _run_casadi(prob: Problem, opts: Options) -> Outcome:
     resid = ca.Function("r", [lam], [(f(lam) - p.x_s) / p.x_s])
     rf_opts = {"abstol": prob.tol / p.x_s, "max_iter": opts.max_iter, "error_on_fail": False,
                "show_eval_warnings": False}
-    if opts.plugin == "kinsol":      # without its line search kinsol left lam > 0 (design.md)
+    if opts.plugin == "kinsol":      # without its line search kinsol left lam > 0 (docs/numerics.md, "CasADi facts")
         rf_opts["strategy"] = "linesearch"
     start = len(prob.ev.log)
     rf = ca.rootfinder("newton_rf", opts.plugin, resid, rf_opts)

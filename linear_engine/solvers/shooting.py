@@ -209,7 +209,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
     rtol = prob.tol / p.x_s            # the re-check's |x_max - x_s| <= tol, scaled
     rf_opts = {"abstol": 0.5 * rtol, "max_iter": opts.max_iter, "error_on_fail": False,
                "show_eval_warnings": False}
-    if opts.plugin == "kinsol":        # without its line search kinsol left lam > 0 (design.md)
+    if opts.plugin == "kinsol":        # without its line search kinsol left lam > 0 (docs/numerics.md, "CasADi facts")
         rf_opts["strategy"] = "linesearch"
     rf = ca.rootfinder("shooting_rf", opts.plugin, G, rf_opts)
     sol = np.array(rf([lam_start, 1.0])).ravel()
