@@ -2,9 +2,39 @@
 from __future__ import annotations
 
 import dataclasses
+import enum
 import math
 
 import numpy as np
+
+
+class Cause(str, enum.Enum):
+    """Why a solve ended, as data (``SolveResult.cause``; the CLI's JSON and sweeps' CSV
+    carry its value). ``message`` says the same in words, with what to try.
+    """
+
+    #: ``|x_max(lam) - x_s| <= tol``, re-checked by simulating.
+    CONVERGED = "converged"
+    #: The root lies outside ``[lam_min, lam_max]`` (both bounds' strokes end on one side of x_s).
+    ROOT_OUTSIDE_BOUNDS = "root_outside_bounds"
+    #: The piston does not move right for any ``lam`` in the bounds (net force at ``x0 <= 0``).
+    FLAT_BRANCH = "flat_branch"
+    #: CVODES (or SciPy's integrator) failed on a stroke.
+    INTEGRATOR_FAILURE = "integrator_failure"
+    #: A stroke runs into the kickback head (within ``HEAD_GAP x_m``).
+    INTO_HEAD = "stroke_into_head"
+    #: The load overdamps the stroke: it creeps to its rest point and never turns.
+    OVERDAMPED = "overdamped"
+    #: The method's iteration limit was reached with the root inside the bounds.
+    MAX_ITERATIONS = "max_iterations"
+    #: ``tol`` is finer than the integrator resolves at the answer.
+    TOL_NOT_RESOLVABLE = "tolerance_not_resolvable"
+    #: The method does not apply to this problem (e.g. ``analytic`` with ``c_e > 0``).
+    NOT_APPLICABLE = "not_applicable"
+    #: The method stopped for a reason of its own (e.g. an IPOPT status, a collapsed bracket).
+    SOLVER_FAILURE = "solver_failure"
+    #: A discretization (collocation) whose error estimate stays above ``tol`` at its finest mesh.
+    DISCRETIZATION = "discretization_error"
 
 
 @dataclasses.dataclass(frozen=True)
