@@ -100,7 +100,7 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     n = len(pts)
     u0 = np.ones((2, n))
     # Start T from the library's quadrature estimate of the stroke time at lam = 1.
-    par = np.array([[getattr(q, key) for key in keys] + [sim._t_estimate(q, 1.0)]
+    par = np.array([list(q.resolved().values()) + [sim._t_estimate(q, 1.0)]
                     for q in pts]).T
     out = {}
     for name, f in (("serial", rf.map(n, "serial")), (f"thread x{threads}",

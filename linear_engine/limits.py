@@ -14,7 +14,7 @@ import numpy as np
 from scipy.optimize import brentq
 
 from . import reference
-from .params import EngineParams, ParameterError
+from .params import EngineParams, ParameterError, kick_head, kick_index
 
 __all__ = ["HEAD_GAP", "IntegrationError", "check_resolvable", "free_stroke_reaches_head",
            "free_work", "head_error", "rest_point", "creep_error", "stiffness"]
@@ -61,7 +61,8 @@ def stiffness(p: EngineParams, lam: float, x: float) -> float:
     """``-dF/dx`` at ``x``, N/m (> 0: every position force is a power law that stiffens)."""
     push = reference.force(p, x, 0.0) + p.f_f            # left gas + heat, N
     kick = push - p.f_f - reference.force(p, x, lam)      # lam^2 A P_r, N
-    return float(p.n * (push / (p.x_m + x) + kick / (p.x_m - x)))
+    # n_r / n is exactly 1 when n_r is unset: the same float as n (push/.. + kick/..)
+    return float(p.n * (push / (p.x_m + x) + kick * (kick_index(p) / p.n) / (kick_head(p) - x)))
 
 
 def check_resolvable(p: EngineParams, target: bool = False) -> None:
@@ -78,10 +79,12 @@ def check_resolvable(p: EngineParams, target: bool = False) -> None:
         raise ParameterError("x0", p.x0, f"must lie more than {HEAD_GAP:g} x_m = {gap:.3g} m "
                              f"from the left head -x_m = {-p.x_m!r} m to be simulated (closer, "
                              "the integrator cannot resolve the start); raise x0")
-    if target and p.x_m - p.x_s < gap:
-        raise ParameterError("x_s", p.x_s, f"must lie more than {HEAD_GAP:g} x_m = {gap:.3g} m "
-                             f"from the kickback head x_m = {p.x_m!r} m (closer, a stroke to "
-                             "x_s cannot be told from one into the head); lower x_s or raise x_m")
+    x_mr = kick_head(p)
+    if target and x_mr - p.x_s < HEAD_GAP * x_mr:
+        raise ParameterError("x_s", p.x_s, f"must lie more than {HEAD_GAP:g} x_mr = "
+                             f"{HEAD_GAP * x_mr:.3g} m from the kickback head x_mr = {x_mr!r} m "
+                             "(closer, a stroke to x_s cannot be told from one into the head); "
+                             "lower x_s or raise x_mr (unset, x_mr is x_m)")
 
 
 def free_stroke_reaches_head(p: EngineParams, lam: float) -> bool:
@@ -92,7 +95,7 @@ def free_stroke_reaches_head(p: EngineParams, lam: float) -> bool:
     ``x_head`` exactly when ``W(x_head) > 0``. With a load the stroke is
     shorter: then this is only a bound.
     """
-    x_head = p.x_m * (1.0 - HEAD_GAP)
+    x_head = kick_head(p) * (1.0 - HEAD_GAP)
     return p.x0 >= x_head or free_work(p, lam, x_head) > 0
 
 
@@ -103,27 +106,29 @@ def free_work(p: EngineParams, lam: float, x: float) -> float:
     accuracy for n near 1 and for ``a`` near 0 (a point near the head).
     nan if the parameters overflow.
     """
-    n = p.n
+    n, n_r, x_mr = p.n, kick_index(p), kick_head(p)
 
-    def power_integral(a, b):
+    def power_integral(a, b, n):
         return a ** (1 - n) * -math.expm1((1 - n) * math.log(b / a)) / (n - 1)
     try:
         push = p.area * p.p_l * (p.x_m + p.p_l_at) ** n + p.q_in * (n - 1) * (p.x_m - p.x_s) ** (n - 1)
-        kick = lam ** 2 * p.area * p.p_r * (p.x_m - p.p_r_at) ** n
-        return (push * power_integral(p.x_m + p.x0, p.x_m + x)
-                - kick * power_integral(p.x_m - x, p.x_m - p.x0) - p.f_f * (x - p.x0))
+        kick = lam ** 2 * p.area * p.p_r * (x_mr - p.p_r_at) ** n_r
+        return (push * power_integral(p.x_m + p.x0, p.x_m + x, n)
+                - kick * power_integral(x_mr - x, x_mr - p.x0, n_r) - p.f_f * (x - p.x0))
     except (OverflowError, ZeroDivisionError, ValueError):
         return math.nan
 
 
 def head_error(p: EngineParams, lam: float, detail: str = "") -> IntegrationError:
-    gap = HEAD_GAP * p.x_m
-    reason = (f"the piston reaches the kickback head x_m = {p.x_m!r} m (x_m - x < "
-              f"{HEAD_GAP:g} x_m = {gap:.3g} m, where x_max cannot be told from x_m){detail}: "
-              "lam is too small for these parameters; use a larger lam (raise lam_min)")
-    if p.x_s >= p.x_m - gap:
-        reason += f"; x_s itself lies within {gap:.3g} m of x_m: lower x_s or raise x_m"
-    return IntegrationError(lam, reason, reaches_head=True, x_limit=p.x_m)
+    x_mr = kick_head(p)
+    gap = HEAD_GAP * x_mr
+    name = "x_m" if p.x_mr is None else "x_mr"
+    reason = (f"the piston reaches the kickback head {name} = {x_mr!r} m ({name} - x < "
+              f"{HEAD_GAP:g} {name} = {gap:.3g} m, where x_max cannot be told from {name})"
+              f"{detail}: lam is too small for these parameters; use a larger lam (raise lam_min)")
+    if p.x_s >= x_mr - gap:
+        reason += f"; x_s itself lies within {gap:.3g} m of {name}: lower x_s or raise {name}"
+    return IntegrationError(lam, reason, reaches_head=True, x_limit=x_mr)
 
 
 #: With ``c_e`` above this fraction of the critical load at the rest point,
@@ -144,14 +149,15 @@ def rest_point(p: EngineParams, lam: float) -> tuple[float, float, float, float]
     creeps to it and never stops (a turning point at t = infinity): see
     :func:`linear_engine.stroke.simulate`.
     """
-    if p.c_e <= 0:
+    c = p.c_e + p.c_f               # the velocity-proportional forces damp alike
+    if c <= 0:
         return None
 
-    def g(x):                       # F(x0) > 0, F -> -inf at x_m
+    def g(x):                       # F(x0) > 0, F -> -inf at x_mr
         return reference.force(p, x, lam)
-    lo, hi = p.x0, None
+    lo, hi, x_mr = p.x0, None, kick_head(p)
     for k in range(1, 61):
-        b = p.x_m - (p.x_m - p.x0) * 2.0 ** -k
+        b = x_mr - (x_mr - p.x0) * 2.0 ** -k
         if g(b) < 0:
             hi = b
             break
@@ -160,15 +166,17 @@ def rest_point(p: EngineParams, lam: float) -> tuple[float, float, float, float]
         return None
     x_eq = brentq(g, lo, hi, xtol=1e-15 * p.x_m, rtol=4 * np.finfo(float).eps)
     c_crit = 2.0 * math.sqrt(stiffness(p, lam, x_eq) * p.m_s)
-    r_fast = (p.c_e + math.sqrt(p.c_e ** 2 - c_crit ** 2)) / (2.0 * p.m_s) \
-        if p.c_e >= c_crit else math.nan
-    return x_eq, r_fast, p.c_e, c_crit
+    r_fast = (c + math.sqrt(c ** 2 - c_crit ** 2)) / (2.0 * p.m_s) \
+        if c >= c_crit else math.nan
+    return x_eq, r_fast, c, c_crit
 
 
 def creep_error(p: EngineParams, lam: float, rest, detail: str = "") -> IntegrationError:
-    x_eq, _, _, c_crit = rest
-    how = "overdamps it" if p.c_e >= c_crit else "damps it almost critically"
-    reason = (f"the stroke has no resolvable turning point: the load c_e = {p.c_e!r} N s/m "
+    x_eq, _, c, c_crit = rest
+    how = "overdamps it" if c >= c_crit else "damps it almost critically"
+    load = f"c_e = {p.c_e!r} N s/m" if p.c_f == 0 else \
+        f"c_e + c_f = {p.c_e!r} + {p.c_f!r} N s/m"
+    reason = (f"the stroke has no resolvable turning point: the load {load} "
               f"{how} (critical 2 sqrt(k m_s) = {c_crit:.4g} N s/m at its rest point "
               f"x = {x_eq:.9g} m, which the piston settles at without a turn that can be "
               f"told from it){detail}; lower c_e or raise m_s")

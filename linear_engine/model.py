@@ -1,11 +1,16 @@
-"""The generalized Eq. 3 (docs/model.md, "Keys") as CasADi SX expressions.
+"""The generalized Eq. 3 (docs/model.md, "Keys") and the cycle's strokes
+(docs/cycle.md) as CasADi SX expressions.
 
 The model holds no numbers. Every function takes ``p``, anything with the
 attributes of :class:`~linear_engine.params.EngineParams` — an
 ``EngineParams`` (numbers) or :func:`symbolic_params` (SX symbols) — so
 that one integrator built on symbolic parameters serves every parameter set.
 
-    m_s x'' = A P_l(x) - lam^2 A P_r(x) + H(x) - f_f - c_e v
+    m_s x'' = A P_l(x) - lam^2 A P_r(x) + H(x) - f_f - (c_e + c_f) v
+
+The kickback head ``x_mr`` and exponent ``n_r`` are used resolved
+(:func:`~linear_engine.params.kick_head`, :func:`~linear_engine.params.kick_index`):
+unset, they are ``x_m`` and ``n``.
 """
 from __future__ import annotations
 
@@ -13,13 +18,13 @@ import types
 
 import casadi as ca
 
-from .params import EngineParams
+from .params import EngineParams, kick_head, kick_index
 
 __all__ = ["symbolic_params", "area", "pressure_left", "pressure_kick", "force_terms",
-           "force", "ode"]
+           "force", "ode", "heat_cycle", "force_power", "force_return"]
 
 #: The force terms of Eq. 3, in the order :func:`force_terms` returns them.
-FORCE_TERMS = ("left", "kick", "heat", "friction", "load")
+FORCE_TERMS = ("left", "kick", "heat", "friction", "load", "viscous")
 
 
 def symbolic_params() -> tuple[types.SimpleNamespace, ca.SX]:
@@ -28,7 +33,8 @@ def symbolic_params() -> tuple[types.SimpleNamespace, ca.SX]:
     Returns
     -------
     p : SimpleNamespace
-        One scalar SX symbol per key of ``EngineParams``.
+        One scalar SX symbol per key of ``EngineParams`` (``x_mr`` and
+        ``n_r`` stand for their resolved values: see ``EngineParams.resolved``).
     vec : SX
         The same symbols stacked in ``EngineParams.keys()`` order.
     """
@@ -47,8 +53,10 @@ def pressure_left(p, x):
 
 
 def pressure_kick(p, x):
-    """Kickback cylinder pressure at ``lam = 1``, Pa: adiabatic from ``p_r`` at ``x = p_r_at``."""
-    return p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - x)) ** p.n
+    """Kickback cylinder pressure at ``lam = 1``, Pa: polytropic (``n_r``) from ``p_r``
+    at ``x = p_r_at``, head at ``x_mr``."""
+    x_mr = kick_head(p)
+    return p.p_r * ((x_mr - p.p_r_at) / (x_mr - x)) ** kick_index(p)
 
 
 def force_terms(p, x, v, lam) -> dict:
@@ -65,8 +73,9 @@ def force_terms(p, x, v, lam) -> dict:
     -------
     dict
         ``left`` (left gas, pushes right), ``kick`` (kickback gas, pushes
-        left), ``heat`` (the heat term H of Eq. 3), ``friction`` and ``load``
-        (generator force), each signed as it acts along +x.
+        left), ``heat`` (the heat term H of Eq. 3), ``friction``, ``load``
+        (generator force) and ``viscous`` (viscous friction), each signed as
+        it acts along +x.
     """
     A = area(p)
     return {
@@ -75,6 +84,7 @@ def force_terms(p, x, v, lam) -> dict:
         "heat": p.q_in * (p.n - 1) * (p.x_m - p.x_s) ** (p.n - 1) / (p.x_m + x) ** p.n,
         "friction": -p.f_f,
         "load": -p.c_e * v,
+        "viscous": -p.c_f * v,
     }
 
 
@@ -97,3 +107,27 @@ def ode(p) -> dict:
     x, v = z[0], z[1]
     return {"x": z, "lam": lam, "ode": ca.vertcat(v, force(p, x, v, lam) / p.m_s),
             "power": p.c_e * v ** 2}
+
+
+# -- the cycle (docs/cycle.md) ------------------------------------------------------
+def heat_cycle(p, x, x_l):
+    """The heat term of the power stroke from the left turning point ``x_l``, N:
+    ``q_in (n-1) (x_m + x_l)^(n-1) / (x_m + x)^n`` (heat ``q_in`` released at the
+    constant volume ``A (x_m + x_l)``, then expanded adiabatically)."""
+    return p.q_in * (p.n - 1) * (p.x_m + x_l) ** (p.n - 1) / (p.x_m + x) ** p.n
+
+
+def _gas(p, x, lam):
+    """Compression adiabat minus the kickback spring, N."""
+    A = area(p)
+    return A * pressure_left(p, x) - lam ** 2 * A * pressure_kick(p, x)
+
+
+def force_power(p, x, v, lam, x_l):
+    """Net force of the power stroke (``v >= 0``) from ``x_l``, N."""
+    return _gas(p, x, lam) + heat_cycle(p, x, x_l) - p.f_f - (p.c_e + p.c_f) * v
+
+
+def force_return(p, x, v, lam):
+    """Net force of the return stroke (``v <= 0``; burnt charge replaced at ``x_R``), N."""
+    return _gas(p, x, lam) + p.f_f - (p.c_e + p.c_f) * v

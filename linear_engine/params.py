@@ -18,7 +18,12 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - exercised on Python 3.10 only
     import tomli as tomllib
 
-__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET"]
+__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "OPTIONAL_KEYS",
+           "kick_head", "kick_index"]
+
+#: Keys that may be unset (None in Python, absent in TOML): they then follow
+#: another key at the time of use (``x_mr`` follows ``x_m``, ``n_r`` follows ``n``).
+OPTIONAL_KEYS = ("x_mr", "n_r")
 
 DEFAULT_PRESET = "paper-eq3"
 
@@ -80,6 +85,17 @@ class EngineParams:
     lam_min, lam_max : float
         Bounds of the bore scale ``lam = b_r / b_l`` (the paper's Eq. 4),
         dimensionless. ``0 < lam_min < lam_max``.
+    c_f : float
+        Viscous friction coefficient (force ``c_f * v``, dissipated, not
+        electricity), N s/m. ``>= 0``; default 0.
+    x_mr : float or None
+        Position of the kickback head, m (the kickback pressure is
+        ``p_r ((x_mr - p_r_at) / (x_mr - x))^n_r``). ``> x_s`` and
+        ``> p_r_at``. None (the default, absent in TOML): ``x_m`` at the
+        time of use, so ``replace(x_m=...)`` moves it too.
+    n_r : float or None
+        Polytropic exponent of the kickback gas, dimensionless. ``> 1``.
+        None (the default): ``n`` at the time of use.
     """
 
     b_l: float
@@ -97,10 +113,15 @@ class EngineParams:
     c_e: float
     lam_min: float
     lam_max: float
+    c_f: float = 0.0
+    x_mr: float | None = None
+    n_r: float | None = None
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name in OPTIONAL_KEYS:
+                continue
             if isinstance(value, bool) or not isinstance(value, numbers.Real):
                 raise ParameterError(f.name, value, "must be a number")
             try:
@@ -120,13 +141,23 @@ class EngineParams:
         yield from ((k, "must be > 0", getattr(p, k) > 0)
                     for k in ("b_l", "p_l", "p_r", "x_s", "m_s"))
         yield from ((k, "must be >= 0", getattr(p, k) >= 0)
-                    for k in ("q_in", "f_f", "c_e"))
+                    for k in ("q_in", "f_f", "c_e", "c_f"))
         yield "n", "must be > 1", p.n > 1
+        if p.n_r is not None:
+            yield "n_r", "must be > 1", p.n_r > 1
         yield "x_m", f"must be > x_s = {p.x_s!r}", p.x_m > p.x_s
+        if p.x_mr is not None:
+            yield "x_mr", f"must be > x_s = {p.x_s!r}", p.x_mr > p.x_s
         yield "x0", f"must satisfy -x_m < x0 < x_s (x_m = {p.x_m!r}, x_s = {p.x_s!r})", \
             -p.x_m < p.x0 < p.x_s
-        for k in ("p_l_at", "p_r_at"):
-            yield k, f"must satisfy -x_m < {k} < x_m (x_m = {p.x_m!r})", -p.x_m < getattr(p, k) < p.x_m
+        yield "p_l_at", f"must satisfy -x_m < p_l_at < x_m (x_m = {p.x_m!r})", \
+            -p.x_m < p.p_l_at < p.x_m
+        if p.x_mr is None:
+            yield "p_r_at", f"must satisfy -x_m < p_r_at < x_m (x_m = {p.x_m!r})", \
+                -p.x_m < p.p_r_at < p.x_m
+        else:
+            yield "p_r_at", f"must satisfy -x_m < p_r_at < x_mr (x_m = {p.x_m!r}, " \
+                f"x_mr = {p.x_mr!r})", -p.x_m < p.p_r_at < p.x_mr
         yield "lam_min", "must be > 0", p.lam_min > 0
         yield "lam_max", f"must be > lam_min = {p.lam_min!r}", p.lam_max > p.lam_min
 
@@ -152,7 +183,8 @@ class EngineParams:
             base = cls.from_preset(base)
         merged = base.to_dict() if base is not None else {}
         merged.update(values)
-        missing = [k for k in cls.keys() if k not in merged]
+        missing = [f.name for f in dataclasses.fields(cls)
+                   if f.name not in merged and f.default is dataclasses.MISSING]
         if missing:
             raise ParameterError(missing[0], None, "is required (no base preset given)")
         return cls(**merged)
@@ -192,8 +224,16 @@ class EngineParams:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict[str, float]:
-        """The parameters as a plain ``{key: float}`` dict."""
-        return dataclasses.asdict(self)
+        """The parameters as a plain ``{key: float}`` dict, as a TOML file holds them:
+        an unset optional key (``x_mr``, ``n_r``: None) is absent."""
+        return {k: v for k, v in dataclasses.asdict(self).items() if v is not None}
+
+    def resolved(self) -> dict[str, float]:
+        """Every key's value in ``keys()`` order, the optional ones resolved
+        (``x_mr`` -> ``x_m``, ``n_r`` -> ``n`` when unset): the values the model uses."""
+        d = dataclasses.asdict(self)
+        d["x_mr"], d["n_r"] = kick_head(self), kick_index(self)
+        return d
 
     # -- derived quantities -------------------------------------------------
     @property
@@ -205,6 +245,19 @@ class EngineParams:
     def lam_bound(self) -> float:
         """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (docs/reference.md)."""
         return math.sqrt(self.p_l / self.p_r)
+
+
+def kick_head(p) -> Any:
+    """Position of the kickback head, m: ``p.x_mr``, or ``p.x_m`` when unset.
+
+    ``p`` is an EngineParams or the symbolic namespace of ``model.symbolic_params``.
+    """
+    return p.x_m if p.x_mr is None else p.x_mr
+
+
+def kick_index(p) -> Any:
+    """Polytropic exponent of the kickback gas: ``p.n_r``, or ``p.n`` when unset."""
+    return p.n if p.n_r is None else p.n_r
 
 
 def _shown(key: Any) -> str:

@@ -20,7 +20,7 @@ import math
 import numpy as np
 from scipy.optimize import brentq
 
-from .params import EngineParams, ParameterError
+from .params import EngineParams, ParameterError, kick_head, kick_index
 
 __all__ = ["force", "work", "work_terms", "lam_star", "moves", "x_max", "dx_max_dlam",
            "t_turn"]
@@ -43,12 +43,16 @@ def _require_closed_form(p: EngineParams) -> None:
         raise ParameterError("c_e", p.c_e,
                              "must be 0: the closed form only holds for c_e = 0 "
                              "(with a generator load the force depends on v)")
+    if p.c_f > 0:
+        raise ParameterError("c_f", p.c_f,
+                             "must be 0: the closed form only holds for c_f = 0 "
+                             "(with viscous friction the force depends on v)")
 
 
 def _check_x(p: EngineParams, x: np.ndarray) -> None:
-    if not np.all((x > -p.x_m) & (x < p.x_m)):
-        raise ValueError(f"x must lie strictly between the heads -x_m and x_m "
-                         f"(x_m = {p.x_m!r}); got {x!r}")
+    if not np.all((x > -p.x_m) & (x < kick_head(p))):
+        raise ValueError(f"x must lie strictly between the heads -x_m and x_mr "
+                         f"(x_m = {p.x_m!r}, x_mr = {kick_head(p)!r}); got {x!r}")
 
 
 def _log_ratio(delta, base, target):
@@ -86,14 +90,14 @@ def _mean_terms(p: EngineParams, a, b):
     """
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
-    n = p.n
+    n, n_r, x_mr = p.n, kick_index(p), kick_head(p)
     # The left and heat terms share the profile (x_m + x)^-n.
     mp = _mean_power(n, b - a, p.x_m + a, p.x_m + b) * (p.x_m + a) ** (-n)
-    # The kickback profile (x_m - x)^-n: same form with x -> -x.
-    mm = _mean_power(n, a - b, p.x_m - a, p.x_m - b) * (p.x_m - a) ** (-n)
+    # The kickback profile (x_mr - x)^-n_r: same form with x -> -x.
+    mm = _mean_power(n_r, a - b, x_mr - a, x_mr - b) * (x_mr - a) ** (-n_r)
     left = p.area * p.p_l * (p.x_m + p.p_l_at) ** n * mp
     heat = p.q_in * (n - 1.0) * (p.x_m - p.x_s) ** (n - 1.0) * mp
-    kick = p.area * p.p_r * (p.x_m - p.p_r_at) ** n * mm
+    kick = p.area * p.p_r * (x_mr - p.p_r_at) ** n_r * mm
     return left, heat, kick
 
 
@@ -121,20 +125,22 @@ def force(p: EngineParams, x, lam: float, v=0.0):
     lam : float
         Bore scale ``b_r / b_l``, dimensionless.
     v : float or array_like, optional
-        Velocity, m/s (only the generator load ``c_e v`` uses it).
+        Velocity, m/s (only the generator load ``c_e v`` and the viscous
+        friction ``c_f v`` use it).
 
     Returns
     -------
     float or ndarray
-        ``F = A P_l(x) - lam^2 A P_r(x) + H(x) - f_f - c_e v``, N.
+        ``F = A P_l(x) - lam^2 A P_r(x) + H(x) - f_f - (c_e + c_f) v``, N.
     """
     x = np.asarray(x, dtype=float)
     _check_x(p, x)
-    n, A = p.n, p.area
+    n, A, x_mr = p.n, p.area, kick_head(p)
     left = A * p.p_l * ((p.x_m + p.p_l_at) / (p.x_m + x)) ** n
-    kick = A * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - x)) ** n
+    kick = A * p.p_r * ((x_mr - p.p_r_at) / (x_mr - x)) ** kick_index(p)
     heat = p.q_in * (n - 1.0) * (p.x_m - p.x_s) ** (n - 1.0) / (p.x_m + x) ** n
-    return _scalar(left - lam ** 2 * kick + heat - p.f_f - p.c_e * np.asarray(v, dtype=float))
+    return _scalar(left - lam ** 2 * kick + heat - p.f_f
+                   - (p.c_e + p.c_f) * np.asarray(v, dtype=float))
 
 
 def work_terms(p: EngineParams, x) -> dict:
@@ -246,7 +252,8 @@ def moves(p: EngineParams, lam: float) -> bool:
 
 def _turning_point(p: EngineParams, lam: float) -> float:
     """The turning point ``x_max`` of a moving stroke, m (requires ``F(x0) > 0``)."""
-    R = p.x_m - p.x0
+    x_mr = kick_head(p)
+    R = x_mr - p.x0
     # Root of the mean force G(d) over [x0, x0 + d]: G(0) = F(x0) > 0 and G
     # falls strictly, so unlike W (also 0 at d = 0) it brackets cleanly.
     g = lambda d: float(_mean_force(p, p.x0, p.x0 + d, lam))
@@ -254,8 +261,8 @@ def _turning_point(p: EngineParams, lam: float) -> float:
     hi = None
     for k in range(1, _MAX_BRACKET_HALVINGS + 1):
         # Approach the head geometrically: the kick work blows up there.
-        b = p.x_m - R * 2.0 ** -k
-        if b >= p.x_m:
+        b = x_mr - R * 2.0 ** -k
+        if b >= x_mr:
             break
         d = b - p.x0
         if g(d) < 0.0:
@@ -264,7 +271,7 @@ def _turning_point(p: EngineParams, lam: float) -> float:
         lo = d
     if hi is None:
         raise ValueError(
-            f"no turning point before the right head x_m = {p.x_m!r} for lam = {lam!r}: "
+            f"no turning point before the right head x_mr = {x_mr!r} for lam = {lam!r}: "
             f"the kickback is too weak and the piston crashes")
     d = brentq(g, lo, hi, xtol=1e-300, rtol=4 * np.finfo(float).eps, maxiter=200)
     # Newton polish on W itself (W' = F), in x, so that the float returned is
@@ -288,21 +295,23 @@ def _short_stroke_h(p: EngineParams, lam: float, D: float, d):
     so ``h = -sum_{k>=1} F^(k)(x0) / (k+1)! * (D^k - d^k) / (D - d)``: the
     nearly zero ``F(x0)`` drops out. N/m.
     """
-    n = p.n
+    n, n_r, x_mr = p.n, kick_index(p), kick_head(p)
     c_left = p.area * p.p_l * (p.x_m + p.p_l_at) ** n + \
         p.q_in * (n - 1.0) * (p.x_m - p.x_s) ** (n - 1.0)
-    c_kick = lam ** 2 * p.area * p.p_r * (p.x_m - p.p_r_at) ** n
-    lp, lk = p.x_m + p.x0, p.x_m - p.x0
+    c_kick = lam ** 2 * p.area * p.p_r * (x_mr - p.p_r_at) ** n_r
+    lp, lk = p.x_m + p.x0, x_mr - p.x0
     d = np.asarray(d, dtype=float)
     h = np.zeros_like(d)
     rising = 1.0           # (n)_k, the rising factorial
+    rising_r = 1.0         # (n_r)_k
     fact = 1.0             # (k+1)!
     s = np.ones_like(d)    # (D^k - d^k) / (D - d) = sum_j D^j d^(k-1-j)
     for k in range(1, _SHORT_STROKE_TERMS + 1):
         rising *= n + k - 1
+        rising_r *= n_r + k - 1
         fact *= k + 1
         deriv = (c_left * (-1.0) ** k * rising * lp ** (-n - k)
-                 - c_kick * rising * lk ** (-n - k))
+                 - c_kick * rising_r * lk ** (-n_r - k))
         h -= deriv / fact * s
         s = D ** k + d * s
     return h
@@ -403,7 +412,7 @@ def t_turn(p: EngineParams, lam: float) -> float:
     # A stroke short against the distances to the heads (F(x0) barely > 0):
     # h is then far better from the Taylor series of F at x0, which does not
     # need the cancelling, nearly zero F(x0) (t tends to pi sqrt(m_s/-F')).
-    short = D <= _SHORT_STROKE * min(p.x_m + p.x0, p.x_m - p.x0)
+    short = D <= _SHORT_STROKE * min(p.x_m + p.x0, kick_head(p) - p.x0)
 
     def quad(order):
         z, w = np.polynomial.legendre.leggauss(order)

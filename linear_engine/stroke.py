@@ -32,7 +32,7 @@ import numpy as np
 from . import model
 from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable, creep_error,
                      free_stroke_reaches_head, free_work, head_error, rest_point, stiffness)
-from .params import EngineParams, ParameterError, check_int, check_positive
+from .params import EngineParams, ParameterError, check_int, check_positive, kick_head
 
 __all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
 
@@ -151,7 +151,7 @@ def _integrator(opts: SimOptions):
     # 2 c_e v Sv. The last two give dx_max/dlam from the energy balance.
     dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn,
            "quad": T * ca.vertcat(P.c_e * v ** 2, model.area(P) * model.pressure_kick(P, x) * v,
-                                  2 * P.c_e * v * sv)}
+                                  2 * (P.c_e + P.c_f) * v * sv)}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
@@ -174,7 +174,7 @@ def _integrator(opts: SimOptions):
 @functools.lru_cache(maxsize=64)
 def _values(p: EngineParams) -> list:
     """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
-    return [getattr(p, k) for k in EngineParams.keys()]
+    return list(p.resolved().values())
 
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
@@ -245,7 +245,7 @@ def _t_estimate(p: EngineParams, lam: float) -> float:
     time; the answer does not depend on it, only the cost.
     """
     u = np.linspace(0.0, 1.0, 257)
-    x = p.x0 + (p.x_m - p.x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
+    x = p.x0 + (kick_head(p) - p.x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
     w = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(x))))
     j = int(np.argmax(w[1:] <= 0)) + 1
@@ -315,9 +315,9 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     # Where the stroke cannot be resolved (see HEAD_GAP): decided from the
     # closed-form work without the load, exact for c_e = 0 and an upper bound
     # of the stroke otherwise (the load only takes energy out).
-    x_head = p.x_m * (1.0 - HEAD_GAP)
+    x_head = kick_head(p) * (1.0 - HEAD_GAP)
     free_passes = free_stroke_reaches_head(p, lam)
-    if free_passes and p.c_e == 0:
+    if free_passes and p.c_e + p.c_f == 0:
         raise head_error(p, lam)
     rest = rest_point(p, lam)
     st = _Stroke(p, lam, opts)
@@ -412,7 +412,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
         # g as well as a short time: near a stiff wall the old stop on a
         # slowly shrinking delta put x_max 3e-10 m off (n = 1.05, lam = 0.315
         # on paper-eq3, 20% of the gap to the head).
-        gap = min(p.x_m - x, p.x_m + x)
+        gap = min(kick_head(p) - x, p.x_m + x)
         if abs(delta) <= 1e-6 * (tk + d) and abs(a) * delta ** 2 <= 1e-6 * gap:
             break
         lo, hi = (d, hi) if v > 0 else (lo, d)
@@ -432,7 +432,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # its value (n = 1.05; x0 near -x_m); this quotient kept 1e-8.
     q = ek + ed[:, -1]
     w_kick = q[1] + float(model.area(p) * model.pressure_kick(p, x)) * (x_max - x)
-    de_dlam = q[2] + 2 * p.c_e * v * sv * delta
+    de_dlam = q[2] + 2 * (p.c_e + p.c_f) * v * sv * delta
     dx = (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam)) \
         if opts.sensitivities else math.nan
     keep = t < tk + d + delta

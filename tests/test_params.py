@@ -124,6 +124,9 @@ NOT_FINITE_OR_NOT_NUMBER = [
 @pytest.mark.parametrize("key", KEYS)
 @pytest.mark.parametrize("value, rule", NOT_FINITE_OR_NOT_NUMBER)
 def test_every_key_rejects_non_numbers(key, value, rule):
+    if value is None and key in ("x_mr", "n_r"):      # None: unset, follows x_m / n
+        assert EQ3.replace(**{key: None}) == EQ3
+        return
     with pytest.raises(ParameterError) as info:
         EQ3.replace(**{key: value})
     e = info.value
@@ -210,7 +213,7 @@ def test_from_dict_over_base():
 
 def test_to_dict_roundtrip():
     d = BDC.to_dict()
-    assert list(d) == list(KEYS)
+    assert list(d) == [k for k in KEYS if getattr(BDC, k) is not None]   # unset x_mr, n_r absent
     assert EngineParams(**d) == BDC
 
 

@@ -14,7 +14,7 @@ import importlib
 import math
 import time
 
-from ..params import EngineParams, ParameterError, check_positive
+from ..params import EngineParams, ParameterError, check_positive, kick_head
 from ..results import SolveResult
 from ..limits import IntegrationError, check_resolvable
 from ..stroke import SimOptions, simulate
@@ -205,7 +205,7 @@ def _diagnose(prob: Problem, failure: str | None, x_max: float) -> str:
     def gives(x, s):
         if s is not None:
             return f"x_max = {x:.6g} m"
-        return "a stroke into the kickback head" if x == p.x_m else \
+        return "a stroke into the kickback head" if x == kick_head(p) else \
             f"a stroke that creeps to x = {x:.6g} m without turning"
     if lo is not None and not lo.moves:
         cause = (f"flat branch: the piston does not move right for any lam in "

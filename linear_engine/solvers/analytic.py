@@ -31,6 +31,8 @@ def run(prob: Problem, opts: Options) -> Outcome:
     p = prob.p
     if p.c_e > 0:
         raise ParameterError("c_e", p.c_e, "the closed form needs c_e = 0; use another method")
+    if p.c_f > 0:
+        raise ParameterError("c_f", p.c_f, "the closed form needs c_f = 0; use another method")
     try:
         lam = reference.lam_star(p)
     except ValueError as exc:           # numerator <= 0: friction eats the driving work

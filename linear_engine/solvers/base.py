@@ -8,7 +8,7 @@ import casadi as ca
 
 from .. import model
 
-from ..params import EngineParams
+from ..params import EngineParams, kick_head
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
 from ..results import Iterate
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
@@ -56,7 +56,7 @@ class Problem:
             s = self.ev(lam)
         except IntegrationError as exc:
             if exc.x_limit is not None and \
-                    (not exc.reaches_head or self.p.x_s < self.p.x_m * (1.0 - HEAD_GAP)):
+                    (not exc.reaches_head or self.p.x_s < kick_head(self.p) * (1.0 - HEAD_GAP)):
                 return exc.x_limit, None
             raise
         return s.x_max, s
@@ -156,7 +156,7 @@ def _reaches_head(prob: Problem, lam: float) -> bool:
     p = prob.p
     if not float(model.force(p, p.x0, 0.0, lam)) > 0 or not free_stroke_reaches_head(p, lam):
         return False
-    if p.c_e == 0:
+    if p.c_e + p.c_f == 0:
         return True
     try:
         prob.ev(lam)

@@ -267,7 +267,7 @@ def _solve(tr: _Transcription, p: EngineParams, lam: float, T: float, xs, vs):
     w0 = np.concatenate([[lam, 1.0], z])
     w0 = np.minimum(np.maximum(w0, lbw), ubw)
     tr.recorder.lams = []
-    pv = list(p.to_dict().values()) + [T_ref]
+    pv = list(p.resolved().values()) + [T_ref]
     sol = tr.solver(x0=w0, p=pv, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
     st = tr.solver.stats()
     w = np.array(sol["x"]).ravel()

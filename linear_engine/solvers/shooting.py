@@ -99,7 +99,7 @@ class _Shooter:
         p = prob.p
         self.p, self.T_g = p, T_guess
         self.v_scale = (p.x_s - p.x0) / T_guess
-        self.pv = list(p.to_dict().values())
+        self.pv = list(p.resolved().values())
         self.I = _integrator(prob.ev.options)
         self.n_int = 0
         self.history: list = []
