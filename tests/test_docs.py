@@ -215,8 +215,9 @@ def test_keys_table_matches_engine_params_and_presets():
     eq3, bdc = le.EngineParams.from_preset("paper-eq3"), le.EngineParams.from_preset("paper-bdc")
     for r in body:
         key = r[0].strip("`")
-        assert float(r[4]) == getattr(eq3, key), key
-        assert float(r[5]) == getattr(bdc, key), key
+        for cell, p in ((r[4], eq3), (r[5], bdc)):
+            # "unset": an optional key that follows another at the time of use
+            assert (getattr(p, key) is None) if cell == "unset" else float(cell) == getattr(p, key), key
 
 
 def test_known_values_table_matches_the_closed_form():
