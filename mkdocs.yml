@@ -27,6 +27,7 @@ nav:
   - Home: index.md
   - Tutorial: tutorial.md
   - The model: model.md
+  - The cycle: cycle.md
   - The exact reference: reference.md
   - Numerics: numerics.md
   - API reference: api.md

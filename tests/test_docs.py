@@ -37,7 +37,7 @@ MD_NAME = re.compile(r"[\w./-]*[\w-]\.md\b", re.IGNORECASE)
 OUTPUT_NAMES = {"report.md"}
 # docs/page.md, "Section" (or 'Section'): the page must have that heading.
 CITATION = re.compile(r"""docs/([\w-]+\.md),\s*(?:"([^"\n]+)"|'([^'\n]+)')""")
-PAGES = ("index.md", "model.md", "reference.md", "numerics.md", "tutorial.md", "api.md",
+PAGES = ("index.md", "model.md", "cycle.md", "reference.md", "numerics.md", "tutorial.md", "api.md",
          "changelog.md")
 
 
