@@ -16,12 +16,14 @@ per second, the speed-up, strokes integrated per point, and the largest
 ``|lam_parallel - lam_serial|`` (the warm-start neighbours differ at chunk
 edges, so the two agree to what ``tol`` on ``x_max`` allows, not bitwise).
 
-``--casadi-map`` also times the alternative to processes that the sweep
-module's docstring discusses: ``casadi.Function.map(n, "thread", 2)`` over a
-``rootfinder`` of free-time shooting built from CasADi alone (the library's
-methods call back into Python, which holds the GIL, so they cannot use
-threads), on the same grid, serial map and 2 threads (about 25 s for 1000
-points).
+``--casadi-map`` also times the alternative to the local backend's worker
+processes (``linear_engine.sweeps.backends``): ``casadi.Function.map(n,
+"thread", 2)`` over a ``rootfinder`` of free-time shooting built from CasADi
+alone (the library's methods call back into Python, which holds the GIL, so
+only such a pure-CasADi formulation can use threads; it also gives up the
+choice of method), on the same grid, serial map and 2 threads. Compare its
+points/s with the ``workers=2`` row: that comparison is why sweeps use
+processes.
 
 Target (printed PASS/MISS, never asserted): the whole 1000-point sweep in
 at most 30 s with 2 workers on a 2-core machine.
@@ -41,6 +43,7 @@ import numpy as np
 
 import _common as C
 import linear_engine as le
+from linear_engine.sweeps import backends
 
 TARGET_S = 30.0           # the whole 1000-point sweep, 2 workers
 C_E = 40.0
@@ -137,8 +140,7 @@ def main(argv=None) -> int:
     n = math.prod(len(v) for v in g.values())
     args.out.mkdir(parents=True, exist_ok=True)
     m = C.machine()
-    sw = sys.modules["linear_engine.sweep"]
-    start_method = sw._mp_context().get_start_method()
+    start_method = backends.mp_context().get_start_method()
     print(f"Sweep throughput: {n} points (q_in {len(g['q_in'])} x x_m {len(g['x_m'])}) on "
           f"paper-eq3 with c_e = {C_E:g} N s/m, newton, tol {C.TOL:g} m; median of {reps}")
     print(C.machine_line(m) + f"; pool start method {start_method}")

@@ -14,8 +14,8 @@ from .results import Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
-from .sweep import SweepTable, parse_grid, read_sweep, sweep
-from .sweep import to_array as sweep_to_array
+from .sweeps import SweepTable, parse_grid, read_sweep, sweep
+from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",

@@ -21,6 +21,7 @@ from typing import Any, Callable, NoReturn, Sequence
 
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import jsonable
+from .sweeps.store import one_line as _one_line
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
 
@@ -35,10 +36,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         _print_error(message)
         raise SystemExit(EXIT_BAD_INPUT)
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split("\n")).strip()
 
 
 def _print_error(message: str) -> None:
@@ -460,26 +457,17 @@ def _parse_workers(text: str | None) -> int | None:
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``linear-engine sweep --grid KEY=START:STOP:NUM ... --out FILE.csv``."""
     from .solvers import DEFAULT_TOL
-    from .sweep import parse_grid, sweep
+    from .sweeps import parse_grid, read_sweep, sweep
+    from .sweeps.store import check_folder
 
     p = load_params(args)
     grid = parse_grid(args.grid)
     lam0, tol = _solver_inputs(args)
     options = _parse_options(args.options)
     workers = _parse_workers(args.workers)
-    if args.backend == "dask" and args.scheduler is None:
-        raise ParameterError("--scheduler", None, "is required with --backend dask "
-                             "(the scheduler's address, e.g. tcp://host:8786)")
-    if args.backend == "local" and args.scheduler is not None:
-        raise ParameterError("--scheduler", args.scheduler, "needs --backend dask")
-    if args.backend == "dask" and workers is not None:
-        raise ParameterError("--workers", args.workers, "applies to --backend local only "
-                             "(a dask cluster has its own workers)")
+    if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
+        check_folder("--plot", args.plot)
     out = Path(args.out)
-    if out.is_dir():
-        raise ParameterError("--out", args.out, "must be a file name, not a folder")
-    writable_folder("--out", out.parent, args.out)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
@@ -490,13 +478,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
                                  else exc.value, exc.rule) from None
         raise
-    except (OSError, RuntimeError) as exc:     # a write that failed, a worker that died
+    except (OSError, RuntimeError) as exc:     # a write that failed, a worker or cluster gone
         detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         _print_error(f"sweep into {args.out} stopped: {detail}; the rows written so far are "
                      "kept: fix the cause and run the same command with --resume")
         return EXIT_FAILED
     except KeyboardInterrupt:
-        from .sweep import read_sweep
         try:
             n = len(read_sweep(out))
         except (OSError, ParameterError):
@@ -505,25 +492,26 @@ def cmd_sweep(args: argparse.Namespace) -> int:
               "--resume to finish", file=sys.stderr)
         return 130
     plots, note = [], None
-    if plot_dir is not None:
+    if args.plot is not None:
         from .plotting import sweep_figures
-        plots, note = sweep_figures(table, p, plot_dir, args.fmt)
-    failed = table.failed
+        plots, note = sweep_figures(table, p, writable_folder("--plot", args.plot), args.fmt)
+    code = EXIT_OK if table.all_converged else EXIT_FAILED
     if args.json:
         doc = {"out": str(out), "grid": table.grid, "method": args.method,
-               "n_points": len(table), "n_converged": len(table) - len(failed),
-               "n_failed": len(failed), "n_resumed": table.n_resumed,
-               "n_computed": table.n_computed, "all_converged": not failed,
+               "n_points": len(table), "n_converged": table.n_converged,
+               "n_failed": table.n_failed, "n_resumed": table.n_resumed,
+               "n_computed": table.n_computed, "all_converged": table.all_converged,
                "elapsed_s": table.elapsed_s, "workers": table.workers,
                "backend": table.backend, "sweep_id": table.sweep_id,
                "plots": [str(f) for f in plots], "plot_note": note, "rows": list(table)}
         print_json(doc, p)
-        return EXIT_OK if not failed else EXIT_FAILED
+        return code
     shape = " x ".join(f"{len(v)} {k}" for k, v in table.grid.items())
     rate = table.n_computed / table.elapsed_s if table.elapsed_s > 0 else math.nan
+    failed = table.failed
     rows = [("points", f"{len(table)} ({shape})"),
-            ("converged", f"{len(table) - len(failed)}" + (f", {len(failed)} NOT" if failed
-                                                            else " (all)")),
+            ("converged", f"{table.n_converged}" + (f", {len(failed)} NOT" if failed
+                                                   else " (all)")),
             ("computed", (f"{table.n_computed} in {table.elapsed_s:.3g} s ({rate:.4g} points/s, "
                           f"{table.workers} {'dask thread' if table.backend == 'dask' else 'worker'}"
                           f"{'s' if table.workers != 1 else ''})" if table.n_computed else
@@ -544,9 +532,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if failed:
         r = failed[0]
         at = ", ".join(f"{k} = {r[k]:g}" for k in table.keys)
-        rows.append(("first failure", f"index {r['index']} ({at}): {r['message']}"))
+        rows.append(("first failure", f"index {r['index']} ({at}), {r['cause'] or 'cause unknown'}"
+                                      f": {r['message']}"))
     print_summary(rows)
-    return EXIT_OK if not failed else EXIT_FAILED
+    return code
 
 
 # -- entry point -----------------------------------------------------------------

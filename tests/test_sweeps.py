@@ -1,69 +1,38 @@
 """Sweeps over operating points: ``le.sweep`` and ``linear-engine sweep``.
 
-The grid, the CSV written row by row (kill -9 and resume: every point once),
-failed points as rows, parallel = serial, the dask backend, the figures.
+The grid, failed points as rows (with their cause), the table, warm starts,
+parallel = serial, the dask backend, the figures; a rejected sweep creates
+nothing. The CSV store: tests/test_sweeps_store.py; interrupted sweeps:
+tests/test_sweeps_interrupted.py.
 """
 from __future__ import annotations
 
+import dataclasses
 import io
 import json
 import math
 import os
-import signal
-import subprocess
 import sys
-import time
 
 import numpy as np
 import pytest
 from helpers import assert_one_error_line
+from sweeps_helpers import (EQ3, LOAD, SMALL, SMALL_ARGS, TOL, assert_equal_to_tolerance,
+                            files_under, run, same_rows)
 
 import linear_engine as le
 from linear_engine import cli
-from linear_engine.sweep import RESULT_COLUMNS, columns, parse_grid, parse_grid_item, read_sweep
-
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-LOAD = EQ3.replace(c_e=40.0)
-SMALL = {"q_in": [12.0, 18.0, 24.0], "x_m": [0.026, 0.03, 0.034, 0.04]}
-SMALL_ARGS = ["--grid", "q_in=12,18,24", "--grid", "x_m=0.026,0.03,0.034,0.04", "--set", "c_e=40"]
-TOL = le.solvers.DEFAULT_TOL
+from linear_engine.results import Cause
+from linear_engine.sweeps import (RESULT_COLUMNS, SweepTable, columns, parse_grid,
+                                  parse_grid_item, read_sweep)
 
 
-def run(capsys, *argv):
-    code = cli.main([str(a) for a in argv])
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def same(a, b) -> bool:
-    """Equal values, nan equal to nan."""
-    if isinstance(a, float) and isinstance(b, float) and math.isnan(a) and math.isnan(b):
-        return True
-    return a == b
-
-
-def same_rows(rows_a, rows_b, skip=()):
-    assert len(rows_a) == len(rows_b)
-    for a, b in zip(rows_a, rows_b):
-        assert list(a) == list(b)
-        for k in a:
-            if k not in skip:
-                assert same(a[k], b[k]), (k, a, b)
-
-
-def assert_equal_to_tolerance(rows, ref, p=LOAD, tol=TOL):
-    """Same points, both converged, lam equal to what tol on x_max allows (plus round-off)."""
-    assert [r["index"] for r in rows] == [r["index"] for r in ref]
-    worst = 0.0
-    for r, s in zip(rows, ref):
-        assert r["converged"] and s["converged"], (r, s)
-        q = p.replace(**{k: r[k] for k in ("q_in", "x_m") if k in r})
-        slope = abs(le.simulate(q, s["lam"]).dx_max_dlam)
-        assert abs(r["lam"] - s["lam"]) <= 2 * tol / slope + 1e-13, (r, s)
-        worst = max(worst, abs(r["lam"] - s["lam"]))
-        for k in ("energy_out", "power", "t_turn", "frequency"):
-            assert r[k] == pytest.approx(s[k], rel=1e-8), k
-    return worst
+def solve_cause(r) -> str:
+    """The cause a solve reports, as the CSV writes it ("" where results have no cause yet)."""
+    c = getattr(r, "cause", None)
+    if c is None:
+        return "converged" if r.converged else ""
+    return str(getattr(c, "value", c))
 
 
 # -- the grid ---------------------------------------------------------------------------------
@@ -91,21 +60,22 @@ def test_parse_grid_forms():
     (["x_m=0.03", "x_m=0.04"], ["--grid x_m", "given twice"]),
 ])
 def test_bad_grid_spec_exit_2(capsys, tmp_path, grid, words):
-    f = tmp_path / "s.csv"
-    argv = ["sweep", "--out", f]
+    argv = ["sweep", "--out", tmp_path / "new" / "s.csv", "--plot", tmp_path / "fig"]
     for g in grid:
         argv += ["--grid", g]
     code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
     assert_one_error_line(err, *words)
-    assert not f.exists()
+    assert files_under(tmp_path) == []
 
 
 @pytest.mark.parametrize("extra, words", [
     (["--workers", "0"], ["--workers", "'0'", "integer >= 1"]),
     (["--workers", "two"], ["--workers", "'two'", "integer >= 1"]),
-    (["--backend", "dask"], ["--scheduler", "required with --backend dask"]),
-    (["--scheduler", "tcp://127.0.0.1:1"], ["--scheduler", "needs --backend dask"]),
+    (["--backend", "dask"], ["--scheduler", "required with backend 'dask'"]),
+    (["--backend", "dask", "--scheduler", "tcp://127.0.0.1:9", "--workers", "2"],
+     ["--workers", "applies to backend 'local' only"]),
+    (["--scheduler", "tcp://127.0.0.1:1"], ["--scheduler", "needs backend 'dask'"]),
     (["--option", "bogus=1"], ["bogus", "unknown option", "max_iter"]),
     (["--method", "nope"], ["method", "'nope'", "newton"]),
     (["--lam0", "9"], ["lam0", "lam_max"]),
@@ -113,12 +83,33 @@ def test_bad_grid_spec_exit_2(capsys, tmp_path, grid, words):
     (["--set", "bore=1"], ["bore", "unknown key"]),
     (["--backend", "spark"], ["--backend", "invalid choice", "spark"]),
 ])
-def test_bad_options_exit_2(capsys, tmp_path, extra, words):
-    f = tmp_path / "s.csv"
-    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", f, *extra)
+def test_bad_options_exit_2_and_nothing_created(capsys, tmp_path, extra, words):
+    # The output folder and the --plot folder do not exist yet: a rejected sweep creates
+    # neither (issue 10: it used to leave an empty new folder behind).
+    argv = ["sweep", "--grid", "x_m=0.03:0.04:2", "--out", tmp_path / "new" / "s.csv",
+            "--plot", tmp_path / "fig", *extra]
+    code, out, err = run(capsys, *argv)
     assert code == 2 and out == ""
     assert_one_error_line(err, *words)
-    assert not f.exists()
+    assert files_under(tmp_path) == []
+
+
+@pytest.mark.parametrize("kw", [{"method": "nope"}, {"lam0": 9.0}, {"tol": 0.0},
+                                {"bogus": 1}, {"workers": 0}, {"backend": "spark"},
+                                {"sim_options": "tight"}])
+def test_rejected_api_sweep_creates_nothing(tmp_path, kw):
+    with pytest.raises(le.ParameterError):
+        le.sweep(LOAD, {"x_m": [0.03]}, out=tmp_path / "a" / "b" / "s.csv", **kw)
+    with pytest.raises(le.ParameterError, match="x_m"):
+        le.sweep(LOAD, {"x_m": [0.03, math.nan]}, out=tmp_path / "a" / "s.csv")
+    assert files_under(tmp_path) == []
+
+
+def test_out_folder_created_when_missing(tmp_path):
+    f = tmp_path / "a" / "b" / "s.csv"
+    t = le.sweep(LOAD, {"x_m": [0.03]}, out=f, workers=1)
+    assert t.all_converged and read_sweep(f)[0]["lam"] == t[0]["lam"]
+    assert files_under(tmp_path) == ["a", "a/b", "a/b/s.csv"]
 
 
 def test_bad_out_exit_2(capsys, tmp_path):
@@ -127,10 +118,15 @@ def test_bad_out_exit_2(capsys, tmp_path):
     assert_one_error_line(err, "--out", str(tmp_path), "not a folder")
     blocker = tmp_path / "file"
     blocker.write_text("x")
-    bad = blocker / "s.csv"                       # a folder that is a file
-    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", bad)
+    for bad in (blocker / "s.csv", blocker / "sub" / "s.csv"):     # a folder that is a file
+        code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out", bad)
+        assert code == 2 and out == ""
+        assert_one_error_line(err, "--out", str(bad), "writable folder")
+    code, out, err = run(capsys, "sweep", "--grid", "x_m=0.03:0.04:2", "--out",
+                         tmp_path / "s.csv", "--plot", blocker / "fig")
     assert code == 2 and out == ""
-    assert_one_error_line(err, "--out", str(bad), "writable")
+    assert_one_error_line(err, "--plot", str(blocker / "fig"), "writable folder")
+    assert files_under(tmp_path) == ["file"]
     with pytest.raises(le.ParameterError, match="grid"):
         le.sweep(EQ3, {})
     with pytest.raises(le.ParameterError, match="x_m"):
@@ -150,19 +146,25 @@ def test_failing_points_are_rows_and_the_sweep_goes_on(capsys, tmp_path):
         r = by[(0.02, lam_max)]
         assert not r["converged"] and math.isnan(r["lam"]) and r["n_sim"] == 0
         assert r["message"].startswith("ParameterError: x_m = 0.02: must be > x_s")
+        assert r["cause"] == "invalid_parameters"
     for x_m in (0.026, 0.03):
         bad, good = by[(x_m, 0.9)], by[(x_m, 4.0)]
-        assert not bad["converged"] and "root outside bounds" in bad["message"]
+        ref_bad = le.solve(LOAD.replace(x_m=x_m, lam_max=0.9), lam0=bad["lam0"])
+        assert not bad["converged"] and bad["cause"] == solve_cause(ref_bad)
+        if hasattr(ref_bad, "cause"):
+            assert bad["cause"] == Cause.ROOT_OUTSIDE_BOUNDS.value
         assert "raise lam_max" in bad["message"]
-        assert good["converged"] and good["lam"] > 0.9
+        assert good["converged"] and good["lam"] > 0.9 and good["cause"] == "converged"
         assert good["lam"] == pytest.approx(le.solve(LOAD.replace(x_m=x_m)).lam, abs=1e-9)
-    assert not t.all_converged and len(t.failed) == 4
+    assert not t.all_converged and len(t.failed) == 4 and t.n_failed == 4
+    assert t.n_converged == 2
     # The command: exit 1, every row in the CSV, the first failure named.
     f = tmp_path / "f.csv"
     code, out, err = run(capsys, "sweep", "--set", "c_e=40", "--grid", "x_m=0.02,0.026,0.03",
                          "--grid", "lam_max=0.9,4", "--out", f, "--workers", "2")
     assert code == 1 and err == ""
-    assert "converged     : 2, 4 NOT" in out and "first failure" in out
+    assert "converged     : 2, 4 NOT" in out
+    assert "first failure : index 0 (x_m = 0.02, lam_max = 0.9), invalid_parameters: " in out
     rows = read_sweep(f)
     assert len(rows) == 6 and sorted(r["index"] for r in rows) == list(range(6))
     assert [r["converged"] for r in rows] == [r["converged"] for r in t]
@@ -180,17 +182,26 @@ def test_integration_error_is_a_row(monkeypatch):
     t = le.sweep(LOAD, {"x_m": [0.026, 0.03, 0.034]}, workers=1)
     assert [r["converged"] for r in t] == [True, False, True]
     assert t[1]["message"] == "IntegrationError: integration failed at lam = 1.0: CV_TOO_MUCH_WORK"
+    assert [r["cause"] for r in t] == ["converged", Cause.INTEGRATOR_FAILURE.value, "converged"]
 
 
-# -- the table and the CSV ---------------------------------------------------------------------------
+# -- the table and the CSV ------------------------------------------------------------
 def test_api_table_equals_csv(capsys, tmp_path):
     f = tmp_path / "t.csv"
     t = le.sweep(LOAD, SMALL, workers=1, out=f)
-    assert isinstance(t, list) and all(isinstance(r, dict) for r in t)
+    assert isinstance(t, SweepTable) and not isinstance(t, list)
+    assert isinstance(t.rows, tuple) and all(isinstance(r, dict) for r in t)
     assert len(t) == 12 and t.all_converged and t.n_computed == 12 and t.n_resumed == 0
+    assert t.n_failed == 0 and t.n_converged == 12 and t.n_points == 12 and t.failed == ()
+    assert t.backend == "local" and t.workers == 1 and t.out == f and t.elapsed_s > 0
+    assert t[-1] is t.rows[-1] and list(t)[3] is t.rows[3] and t[1:3] == t.rows[1:3]
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        t.n_computed = 0
     back = read_sweep(f)
     same_rows(back, t)
-    assert back.grid == SMALL and back.keys == t.keys and back.sweep_id == t.sweep_id
+    assert back.grid == {k: tuple(v) for k, v in SMALL.items()} == t.grid
+    assert back.keys == t.keys == ("q_in", "x_m") and back.sweep_id == t.sweep_id
+    assert all(r["cause"] == "converged" for r in back)
     lines = f.read_text().splitlines()
     assert lines[0] == ",".join(columns(["q_in", "x_m"])) and len(lines) == 13
     assert len({r["sweep_id"] for r in t}) == 1
@@ -204,6 +215,7 @@ def test_api_table_equals_csv(capsys, tmp_path):
     assert t[0]["lam0"] == 1.0 and all(r["lam0"] != 1.0 for r in t[1:])
     a = t.to_array()
     assert a.dtype.names == columns(["q_in", "x_m"]) and a.shape == (12,)
+    assert "cause" in RESULT_COLUMNS and list(a["cause"]) == ["converged"] * 12
     assert a["converged"].all() and np.array_equal(a["lam"], [r["lam"] for r in t])
     assert np.array_equal(le.sweep_to_array(t), a)
     # The command's --json rows are the same table.
@@ -237,132 +249,6 @@ def test_parallel_equals_serial(tmp_path):
     worst = assert_equal_to_tolerance(par, ser)
     assert worst < 1e-9
     same_rows(read_sweep(tmp_path / "p.csv"), par)
-
-
-# -- resume ---------------------------------------------------------------------------------------
-def test_resume_keeps_rows_and_truncates_a_partial_line(tmp_path):
-    f = tmp_path / "r.csv"
-    full = le.sweep(LOAD, SMALL, workers=1, out=f)
-    lines = f.read_bytes().splitlines(keepends=True)
-    # Keep the header and 4 rows, then half a row without its newline (a kill mid-write).
-    f.write_bytes(b"".join(lines[:5]) + lines[5][:20])
-    t = le.sweep(LOAD, SMALL, workers=1, out=f, resume=True)
-    assert t.n_resumed == 4 and t.n_computed == 8
-    rows = read_sweep(f)
-    assert sorted(r["index"] for r in rows) == list(range(12))
-    assert f.read_bytes().count(b"\n") == 13 and f.read_bytes().endswith(b"\n")
-    assert_equal_to_tolerance(rows, full)
-    same_rows(rows[:4], full[:4])                     # the kept rows are untouched
-    # The resumed points warm-start from the kept ones.
-    assert all(r["lam0"] != 1.0 for r in t[4:])
-    # Nothing left: nothing computed, the file unchanged.
-    before = f.read_bytes()
-    again = le.sweep(LOAD, SMALL, workers=2, out=f, resume=True)
-    assert again.n_computed == 0 and again.n_resumed == 12 and f.read_bytes() == before
-    # resume on a missing file is a fresh sweep.
-    g = tmp_path / "new.csv"
-    assert le.sweep(LOAD, {"x_m": [0.03]}, out=g, resume=True).n_computed == 1
-
-
-def test_refuse_existing_and_mismatched(capsys, tmp_path):
-    f = tmp_path / "m.csv"
-    code, _, _ = run(capsys, "sweep", *SMALL_ARGS, "--out", f, "--workers", "1")
-    assert code == 0
-    before = f.read_bytes()
-    code, out, err = run(capsys, "sweep", *SMALL_ARGS, "--out", f)
-    assert code == 2 and out == ""
-    assert_one_error_line(err, "--out", str(f), "exists; use --resume or another --out")
-    bad = [
-        (["--grid", "q_in=12,18,24", "--grid", "x_m=0.026,0.03", "--set", "c_e=40"],
-         ["does not match this sweep's grid"]),
-        (["--grid", "q_in=12,18,24", "--set", "c_e=40"], ["header does not match"]),
-        (["--grid", "x_m=0.026,0.03,0.034,0.04", "--grid", "q_in=12,18,24", "--set", "c_e=40"],
-         ["header does not match"]),
-        ([*SMALL_ARGS, "--set", "c_e=41"], ["another sweep", "sweep_id"]),
-        ([*SMALL_ARGS, "--method", "heuristic"], ["another sweep"]),
-        ([*SMALL_ARGS, "--tol", "1e-11"], ["another sweep"]),
-    ]
-    for argv, words in bad:
-        code, out, err = run(capsys, "sweep", *argv, "--out", f, "--resume")
-        assert code == 2 and out == "", argv
-        assert_one_error_line(err, "--resume", str(f), "use another --out", *words)
-        assert f.read_bytes() == before
-    # A different lam0 or worker count is the same sweep.
-    code, out, _ = run(capsys, "sweep", *SMALL_ARGS, "--out", f, "--resume", "--lam0", "2",
-                       "--workers", "2")
-    assert code == 0 and "none (every point was in the CSV)" in out
-
-
-def _data_rows(path) -> int:
-    try:
-        return max(0, path.read_bytes().count(b"\n") - 1)
-    except FileNotFoundError:
-        return 0
-
-
-def _kill_after(argv, path, rows, sig):
-    """Start the command in its own session, send ``sig`` to it once ``rows`` rows are written."""
-    proc = subprocess.Popen([sys.executable, "-m", "linear_engine", *map(str, argv)],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    t0 = time.monotonic()
-    while _data_rows(path) < rows and proc.poll() is None and time.monotonic() - t0 < 60:
-        time.sleep(0.005)
-    os.killpg(proc.pid, sig)
-    out, err = proc.communicate(timeout=60)
-    return proc.returncode, out, err, _data_rows(path)
-
-
-# 40 points with the SciPy method (~50 ms a point, and it ignores lam0: the same answer
-# whatever the warm start, so resumed rows must equal an uninterrupted sweep's exactly).
-KILL_GRID = {"q_in": list(np.linspace(10.0, 30.0, 5)), "x_m": list(np.linspace(0.026, 0.04, 8))}
-KILL_ARGS = ["sweep", "--grid", "q_in=10:30:5", "--grid", "x_m=0.026:0.04:8", "--set", "c_e=40",
-             "--method", "scipy", "--no-progress"]
-
-
-def _check_resumed(path, reference):
-    rows = read_sweep(path)
-    assert sorted(r["index"] for r in rows) == list(range(40))      # each point exactly once
-    assert len(path.read_bytes().splitlines()) == 41
-    same_rows(rows, reference, skip=("time_s", "lam0"))
-
-
-@pytest.fixture(scope="module")
-def kill_reference():
-    return le.sweep(LOAD, KILL_GRID, method="scipy", workers=2)
-
-
-def test_sigkill_then_resume(tmp_path, kill_reference):
-    f = tmp_path / "k.csv"
-    argv = [*KILL_ARGS, "--out", f, "--workers", "1"]
-    code, out, err, n = _kill_after(argv, f, 6, signal.SIGKILL)
-    assert code == -signal.SIGKILL and 6 <= n < 40, (code, n, err)
-    with open(f, "ab") as fh:                  # and a torn last line, as a kill mid-write leaves
-        fh.write(b"39,30.0,0.04,1.1")
-    r = subprocess.run([sys.executable, "-m", "linear_engine", *map(str, argv), "--resume"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0 and r.stderr == "", r.stderr
-    assert f"{n} kept from the CSV" in r.stdout
-    _check_resumed(f, kill_reference)
-
-
-@pytest.mark.slow
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGINT], ids=["SIGKILL", "SIGINT"])
-def test_parallel_interrupt_then_resume(tmp_path, kill_reference, sig):
-    f = tmp_path / "k.csv"
-    argv = [*KILL_ARGS, "--out", f, "--workers", "2"]
-    code, out, err, n = _kill_after(argv, f, 8, sig)
-    assert 8 <= n < 40, (code, n, err)
-    if sig == signal.SIGINT:                   # Ctrl-C: a clean stop, one line, exit 130
-        assert code == 130 and out == ""
-        assert err.splitlines() == [f"linear-engine: interrupted: {n} points are in {f}; "
-                                    "run the same command with --resume to finish"]
-    else:
-        assert code == -signal.SIGKILL
-    r = subprocess.run([sys.executable, "-m", "linear_engine", *map(str, argv), "--resume"],
-                       capture_output=True, text=True, timeout=120)
-    assert r.returncode == 0, r.stderr
-    _check_resumed(f, kill_reference)
 
 
 # -- progress bar and figures -------------------------------------------------------------------
