@@ -456,6 +456,8 @@ def _parse_workers(text: str | None) -> int | None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``linear-engine sweep --grid KEY=START:STOP:NUM ... --out FILE.csv``."""
+    import logging
+
     from .solvers import DEFAULT_TOL
     from .sweeps import parse_grid, read_sweep, sweep
     from .sweeps.store import check_folder
@@ -468,6 +470,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
         check_folder("--plot", args.plot)
     out = Path(args.out)
+    muted = logging.root.manager.disable
+    if args.backend == "dask":       # dask logs a lost scheduler as tracebacks: one line says it
+        logging.disable(logging.CRITICAL)
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
@@ -491,6 +496,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{PROG}: interrupted: {n} points are in {out}; run the same command with "
               "--resume to finish", file=sys.stderr)
         return 130
+    finally:
+        logging.disable(muted)
     plots, note = [], None
     if args.plot is not None:
         from .plotting import sweep_figures
