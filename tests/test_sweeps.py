@@ -105,6 +105,22 @@ def test_rejected_api_sweep_creates_nothing(tmp_path, kw):
     assert files_under(tmp_path) == []
 
 
+def test_default_start_is_clipped_into_the_bounds():
+    # No lam0: 1.0, or the nearest bound when 1.0 is outside [lam_min, lam_max].
+    q = LOAD.replace(lam_min=1.2)
+    t = le.sweep(q, {"x_m": [0.03, 0.034]}, workers=1)
+    assert t[0]["lam0"] == 1.2 and t.n_points == 2
+    with pytest.raises(le.ParameterError, match="lam0"):          # an explicit one is checked
+        le.sweep(q, {"x_m": [0.03]}, lam0=1.0)
+
+
+def test_the_package_and_its_function():
+    import linear_engine.sweeps as pkg
+    assert le.sweeps is pkg and le.sweep is pkg.sweep and callable(le.sweep)
+    assert le.SweepTable is pkg.SweepTable and le.read_sweep is pkg.read_sweep
+    assert le.sweep_to_array is pkg.to_array and le.parse_grid is pkg.parse_grid
+
+
 def test_out_folder_created_when_missing(tmp_path):
     f = tmp_path / "a" / "b" / "s.csv"
     t = le.sweep(LOAD, {"x_m": [0.03]}, out=f, workers=1)
