@@ -55,7 +55,8 @@ def test_resume_keeps_rows_and_truncates_a_partial_line(tmp_path, full):
 
 
 @pytest.mark.parametrize("tail", [
-    "half a row", "empty line", "garbage", "bad bool", "nul bytes", "too many fields"])
+    "half a row", "empty line", "garbage", "bad bool", "nul bytes", "too many fields",
+    "torn sweep_id"])
 def test_malformed_last_line_is_dropped_on_resume(tmp_path, full, tail):
     # A torn last line that ends in a newline (issue 11 item 9: it used to refuse the file).
     data, ref = full
@@ -65,7 +66,8 @@ def test_malformed_last_line_is_dropped_on_resume(tmp_path, full, tail):
            "garbage": b"\x89\xff not a row\n",
            "bad bool": lines[5].replace(b",true,", b",maybe,"),
            "nul bytes": b"\0" * 30 + b"\n",
-           "too many fields": lines[5].rstrip(b"\n") + b",extra\n"}[tail]
+           "too many fields": lines[5].rstrip(b"\n") + b",extra\n",
+           "torn sweep_id": lines[5][:-6] + b"\n"}[tail]
     assert bad.endswith(b"\n") and bad != lines[5]
     f = tmp_path / "m.csv"
     f.write_bytes(b"".join(lines[:5]) + bad)

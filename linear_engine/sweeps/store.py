@@ -30,6 +30,7 @@ import dataclasses
 import errno
 import io
 import os
+import re
 import secrets
 import time
 from pathlib import Path
@@ -49,6 +50,8 @@ RESULT_COLUMNS = ("lam", "x_max", "residual", "converged", "iterations", "n_sim"
 _PRE_CAUSE_COLUMNS = tuple(c for c in RESULT_COLUMNS if c != "cause")
 INT_COLUMNS = ("index", "iterations", "n_sim")
 TEXT_COLUMNS = ("cause", "message", "sweep_id")
+#: A sweep_id: 16 hex digits (see ``runner._fingerprint``).
+_SWEEP_ID = re.compile(r"[0-9a-f]{16}")
 #: Attempts, 0.1 s apart, to take the lock of an existing file before refusing it.
 _LOCK_TRIES = 20
 
@@ -91,6 +94,10 @@ def parse_row(header: Sequence[str], fields: Sequence[str]) -> dict:
             if text not in ("true", "false"):
                 raise ValueError(f"converged = {text!r}")
             row[name] = text == "true"
+        elif name == "sweep_id":
+            if not _SWEEP_ID.fullmatch(text):      # the last field: a tear keeps the count
+                raise ValueError(f"sweep_id = {text!r}")
+            row[name] = text
         elif name in TEXT_COLUMNS:
             row[name] = text
         else:
