@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 import pytest
-from sweeps_helpers import (LOAD, TOL, assert_equal_to_tolerance, command, data_rows, env,
+from sweeps_helpers import (LOAD, assert_equal_to_tolerance, command, data_rows, env,
                             kill_after, run, same_rows)
 
 import linear_engine as le

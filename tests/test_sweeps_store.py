@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 import io
 import multiprocessing as mp
-import os
 import time
 
 import pytest
