@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 import linear_engine as le
-from linear_engine.results import jsonable
+from linear_engine.io import jsonable
 
 #: Default output folder: ``benchmarks/out/`` next to this file (``out/`` is git-ignored).
 DEFAULT_OUT = Path(__file__).resolve().parent / "out"

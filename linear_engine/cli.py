@@ -15,12 +15,11 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
+from .io import FORMATS, jsonable
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import jsonable
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
 
@@ -156,7 +155,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def format_arg(sp, help_text, default="png"):
     """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
-    from .plotting import FORMATS
     sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
 
 
@@ -214,30 +212,30 @@ def load_params(args: argparse.Namespace) -> EngineParams:
     return p.replace(**changes) if changes else p
 
 
-def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """``folder``, created if missing, after checking that a file can be written in it.
+def output_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
+    """``folder`` after :func:`linear_engine.io.check_folder` (it can be made and written in),
+    the error under the option's name ``key`` and ``value`` (default: the folder).
 
-    Raises
-    ------
-    ParameterError
-        Naming ``key`` and ``value`` (default: the folder) when the folder
-        cannot be made or written in.
+    Creates nothing, so a command refused later leaves no empty folder
+    behind: the writers make it.
     """
-    path = Path(folder)
-    where = "" if value is None else f"its folder {str(path)!r} "
+    from .io import check_folder
+    try:
+        return check_folder(folder)
+    except ParameterError as exc:
+        where = "" if value is None else f"its folder {str(folder)!r} "
+        raise ParameterError(key, exc.value if value is None else value,
+                             where + exc.rule) from None
 
-    def bad(reason):
-        return ParameterError(key, str(path) if value is None else value,
-                              f"{where}must be a writable folder ({reason})")
-    if path.exists() and not path.is_dir():
-        raise bad("it is a file")
+
+def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
+    """:func:`output_folder`, then the folder is created (for writers that do not make it)."""
+    path = output_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=path)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
-        raise bad(exc.strerror or type(exc).__name__) from None
+        raise ParameterError(key, str(folder) if value is None else value,
+                             f"must be a writable folder ({exc.strerror or exc})") from None
     return path
 
 
@@ -266,17 +264,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise ParameterError("lam", lam, "must be a finite number > 0")
     plot_file = None
     if args.plot is not None:
-        from .plotting import figure_path
-        plot_file, fmt = figure_path(args.plot, args.fmt)
-        if plot_file.is_dir():
-            raise ParameterError("--plot", args.plot, "must be a file name, not a folder")
-        writable_folder("--plot", plot_file.parent, args.plot)
+        from .io import figure_path
+        try:
+            plot_file, fmt = figure_path(args.plot, args.fmt)
+        except ParameterError as exc:      # the library's rule, under the option's name
+            raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
+                                 exc.value, exc.rule) from None
+        output_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
-        plot_file = stroke_figure(p, s, plot_file, fmt)
+        plot_file = stroke_figure(s, p, plot_file, fmt)
     if args.json:
         doc = s.to_dict()
         if plot_file is not None:
@@ -376,7 +376,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = output_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -420,7 +420,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = writable_folder("--out", args.out)
+    out = output_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -479,7 +479,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise ParameterError("--out", args.out, "must be a file name, not a folder")
     writable_folder("--out", out.parent, args.out)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = output_folder("--plot", args.plot) if args.plot is not None else None
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
@@ -507,7 +507,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     plots, note = [], None
     if plot_dir is not None:
         from .plotting import sweep_figures
-        plots, note = sweep_figures(table, p, plot_dir, args.fmt)
+        plots, note = sweep_figures(table, table.grid, p, plot_dir, args.fmt)
     failed = table.failed
     if args.json:
         doc = {"out": str(out), "grid": table.grid, "method": args.method,

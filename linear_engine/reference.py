@@ -22,8 +22,8 @@ from scipy.optimize import brentq
 
 from .params import EngineParams, ParameterError
 
-__all__ = ["force", "work", "work_terms", "lam_star", "moves", "x_max", "dx_max_dlam",
-           "t_turn"]
+__all__ = ["force", "work", "work_terms", "lam_star", "lam_star_curves", "moves", "x_max",
+           "dx_max_dlam", "t_turn"]
 
 # Largest k tried for the upper bracket x_m - (x_m - x0) 2^-k; beyond ~50 the
 # point is within a few ulps of x_m and stops being distinct from it.
@@ -433,3 +433,44 @@ def t_turn(p: EngineParams, lam: float) -> float:
             return cur
         prev = cur
     return prev
+
+
+# -- lam*(x_m) -----------------------------------------------------------------
+#: The readings of :func:`lam_star_curves`, in drawing order.
+LAM_STAR_READINGS = ("eq3, x0 = -x_s", "eq3, x0 = 0", "bdc")
+
+
+def lam_star_curves(eq3: EngineParams, bdc: EngineParams, x_m_max: float = 0.06,
+                    n: int = 200) -> dict:
+    """``lam*`` against ``x_m`` over ``(x_s, x_m_max]`` for three readings of Eq. 3 (closed form).
+
+    Parameters
+    ----------
+    eq3 : EngineParams
+        Eq. 3 as printed (``p_l`` at ``x = 0``), with ``x0 = -x_s`` (preset ``paper-eq3``).
+    bdc : EngineParams
+        ``p_l`` read at ``x = +x_s`` (preset ``paper-bdc``); its ``x_s`` should be ``eq3``'s.
+    x_m_max : float
+        Largest half-stroke, m; ``> eq3.x_s``.
+    n : int
+        Points per curve, denser near ``x_s`` where the curves are steep.
+
+    Returns
+    -------
+    dict
+        ``x_m`` (m, shape ``(n,)``); ``lam``: one array per reading of
+        :data:`LAM_STAR_READINGS`: ``"eq3, x0 = -x_s"`` (``eq3`` as given),
+        ``"eq3, x0 = 0"`` (``eq3`` with ``x0 = 0``) and ``"bdc"`` (``bdc`` as
+        given); ``presets``: ``(x_m, lam*)`` of ``eq3`` and ``bdc`` at their
+        own ``x_m``, keyed by their reading; ``x_s`` (m) and ``lam_bound``
+        (``sqrt(p_l/p_r)`` of ``eq3``, the bound of the printed Eq. 3).
+    """
+    if not x_m_max > eq3.x_s:
+        raise ParameterError("x_m_max", x_m_max, f"must be > x_s = {eq3.x_s!r} m")
+    x_s = eq3.x_s
+    x_m = x_s + np.geomspace(1e-4 * (x_m_max - x_s), x_m_max - x_s, n)
+    cases = dict(zip(LAM_STAR_READINGS, ((eq3, {}), (eq3, {"x0": 0.0}), (bdc, {}))))
+    lam = {name: np.array([lam_star(base.replace(x_m=float(xm), **extra)) for xm in x_m])
+           for name, (base, extra) in cases.items()}
+    presets = {"eq3, x0 = -x_s": (eq3.x_m, lam_star(eq3)), "bdc": (bdc.x_m, lam_star(bdc))}
+    return {"x_m": x_m, "lam": lam, "presets": presets, "x_s": x_s, "lam_bound": eq3.lam_bound}

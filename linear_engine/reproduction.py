@@ -2,8 +2,11 @@
 
 ``reproduce(out_dir)`` runs the paper's heuristic (Eqs. 6-8) from its two
 starts ``lam0 = 1`` and ``2`` on both presets (``paper-eq3``: Eq. 3 as
-printed; ``paper-bdc``: ``p_l`` read at ``x = +x_s``), draws Fig. 2 (a, b)
-and Fig. 3 of each, the ``lam*(x_m)`` figure, and writes ``report.md``.
+printed; ``paper-bdc``: ``p_l`` read at ``x = +x_s``), simulates the stroke
+at the result, computes the closed-form ``lam*(x_m)`` curves, and hands
+these results to the figures of :mod:`linear_engine.plotting` (Fig. 2 (a, b)
+and Fig. 3 of each preset, the ``lam*(x_m)`` figure); then it writes
+``report.md``. The presets and parameters are checked before anything is written.
 Every number in the report is computed by the run, except the paper's own
 ``lam = 1.461`` (:data:`linear_engine.comparison.PAPER_LAM`) and the bore it
 implies, ``PAPER_LAM * b_l``.
@@ -14,10 +17,11 @@ import math
 import os
 from pathlib import Path
 
-from . import plotting, reference
+from . import io, plotting, reference
 from .comparison import PAPER_LAM
 from .params import EngineParams, ParameterError
 from .solvers import DEFAULT_TOL, options_of, solve
+from .stroke import SimOptions, simulate
 
 __all__ = ["reproduce", "PRESETS", "LAM0S"]
 
@@ -26,6 +30,8 @@ PRESETS = {"paper-eq3": "Eq. 3 as printed (p_l at x = 0)",
            "paper-bdc": "p_l at the left bottom dead centre x = +x_s"}
 #: The paper's two starts of the heuristic (its Figs. 2 a and b).
 LAM0S = (1.0, 2.0)
+#: Output points of the stroke drawn in Fig. 3 (a smooth curve at 3.5 in).
+FIG3_GRID = 256
 
 
 def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFAULT_TOL,
@@ -61,7 +67,7 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
         ``all_converged``.
     """
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    fmt = io.check_format(fmt)
     paths: dict[str, str] = {}
     presets: dict[str, dict] = {}
     b_l = None
@@ -71,19 +77,23 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
             p = EngineParams.from_toml(params_file, base=p)
         return p.replace(**changes) if changes else p
 
-    for name in names or tuple(PRESETS):
+    names = tuple(names or PRESETS)
+    for name in names:
         if name not in PRESETS:
             raise ParameterError("preset", name, f"must be one of {', '.join(PRESETS)}")
+    chosen = {name: params(name) for name in names}
+    eq3, bdc = (params(n) for n in PRESETS)
+    for name, p in chosen.items():
         reading = PRESETS[name]
-        p = params(name)
         b_l = p.b_l if b_l is None else b_l
         runs = [solve(p, "heuristic", lam0=l0, tol=tol) for l0 in LAM0S]
         lam_star = reference.lam_star(p)
+        stroke = simulate(p, runs[0].lam, options=SimOptions(n_grid=FIG3_GRID))
         title = f"{name}: {reading}"
         paths[f"fig2_{name}"] = str(plotting.fig2_figure(
-            p, out / f"fig2_{name}", fmt, runs=runs, title=f"Fig. 2, {title}"))
+            runs, p, out / f"fig2_{name}", fmt, lam_star=lam_star, title=f"Fig. 2, {title}"))
         paths[f"fig3_{name}"] = str(plotting.fig3_figure(
-            p, runs[0].lam, out / f"fig3_{name}", fmt,
+            stroke, p, out / f"fig3_{name}", fmt,
             title=rf"Fig. 3, {name}: the stroke at the heuristic's $\lambda$ from $\lambda_0$ = "
                   f"{LAM0S[0]:g}"))
         presets[name] = {
@@ -94,19 +104,19 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
                       "n_sim": r.n_sim, "converged": r.converged,
                       "message": r.message} for r in runs],
         }
-    eq3, bdc = (params(n) for n in PRESETS)
-    paths["lam_star_xm"] = str(plotting.lam_star_figure(out / "lam_star_xm", fmt, eq3, bdc))
-    curves = plotting.lam_star_curves(eq3, bdc)
+    curves = reference.lam_star_curves(eq3, bdc)
+    paths["lam_star_xm"] = str(plotting.lam_star_figure(curves, out / "lam_star_xm", fmt))
+    lam = curves["lam"]
     cr = (curves["x_m"] + eq3.x_s) / (curves["x_m"] - eq3.x_s)
     in_cr = (cr >= 3) & (cr <= 20)
     xm_stats = {
         "x_m_max": float(curves["x_m"][-1]),
-        "eq3_max": float(max(curves["eq3, x0 = -x_s"].max(), curves["eq3, x0 = 0"].max())),
-        "bdc_min_cr3_20": float(curves["bdc"][in_cr].min()),
-        "bdc_max_cr3_20": float(curves["bdc"][in_cr].max()),
+        "eq3_max": float(max(lam["eq3, x0 = -x_s"].max(), lam["eq3, x0 = 0"].max())),
+        "bdc_min_cr3_20": float(lam["bdc"][in_cr].min()),
+        "bdc_max_cr3_20": float(lam["bdc"][in_cr].max()),
     }
     result = {
-        "out_dir": str(out), "format": plotting.figure_path("f", fmt)[1], "tol": tol,
+        "out_dir": str(out), "format": fmt, "tol": tol,
         "s0": options_of("heuristic")().s0,
         "paper": {"lam": PAPER_LAM, "bore_m": PAPER_LAM * b_l, "b_l": b_l},
         "presets": presets, "lam_star_xm": xm_stats, "paths": paths,
@@ -114,7 +124,7 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
     }
     report = out / "report.md"
     text = _report(result, out)
-    plotting.atomic_write(report, lambda fh: fh.write(text.encode("utf-8")))
+    io.atomic_write(report, lambda fh: fh.write(text.encode("utf-8")))
     paths["report"] = str(report)
     return result
 

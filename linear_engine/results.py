@@ -5,7 +5,7 @@ import dataclasses
 import enum
 import math
 
-import numpy as np
+from .io import jsonable
 
 
 class Cause(str, enum.Enum):
@@ -123,18 +123,3 @@ class SolveResult:
         d["power"], d["frequency"] = self.power, self.frequency
         return jsonable(d)
 
-
-def jsonable(obj):
-    """``obj`` ready for strict JSON: nan/inf as None, NumPy scalars and arrays as Python."""
-    if isinstance(obj, (float, np.floating)):
-        obj = float(obj)
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    return obj

@@ -18,7 +18,8 @@ from pathlib import Path
 import pytest
 
 import linear_engine as le
-from linear_engine import cli, plotting
+from linear_engine import cli
+from linear_engine import io as le_io
 
 PREFIX = "linear-engine: error: "
 EQ3 = le.EngineParams.from_preset("paper-eq3")      # x_s = 0.0225, x_m = 0.0275, lam 0.25 .. 4
@@ -245,16 +246,16 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
         fh.write(b"\x89PNG half a figure")
         raise OSError(28, "No space left on device")
     with pytest.raises(OSError):
-        plotting.atomic_write(target, half_then_fail)
+        le_io.atomic_write(target, half_then_fail)
     assert list(tmp_path.iterdir()) == []
     # An existing file is left as it was.
     target.write_bytes(b"the old figure")
     with pytest.raises(OSError):
-        plotting.atomic_write(target, half_then_fail)
+        le_io.atomic_write(target, half_then_fail)
     assert target.read_bytes() == b"the old figure"
     assert [p.name for p in tmp_path.iterdir()] == ["figure.png"]
     with pytest.raises(KeyboardInterrupt):                # interrupted mid-way too
-        plotting.atomic_write(target, lambda fh: (fh.write(b"x"), (_ for _ in ()).throw(KeyboardInterrupt)))
+        le_io.atomic_write(target, lambda fh: (fh.write(b"x"), (_ for _ in ()).throw(KeyboardInterrupt)))
     assert [p.name for p in tmp_path.iterdir()] == ["figure.png"]
 
 
@@ -264,7 +265,7 @@ def test_atomic_write_leaves_no_partial_file(tmp_path):
 ])
 def test_a_write_that_fails_midway_leaves_no_partial_file(capsys, tmp_path, monkeypatch,
                                                           argv, produced):
-    """Every figure goes through plotting.atomic_write: a disk that fills up in the
+    """Every figure goes through linear_engine.io.atomic_write: a disk that fills up in the
     middle of one leaves no partial file (complete earlier files may stay)."""
     from matplotlib.figure import Figure
 

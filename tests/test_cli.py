@@ -220,11 +220,11 @@ def test_process_console_script():
 
 
 def test_an_os_error_while_writing_is_one_line_exit_1(capsys, monkeypatch, tmp_path):
-    from linear_engine import plotting
+    from linear_engine import io as le_io
 
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device", str(tmp_path / "x.png"))
-    monkeypatch.setattr(plotting, "atomic_write", full)
+    monkeypatch.setattr(le_io, "atomic_write", full)
     code = cli.main(["simulate", "--lam", "1.04", "--plot", str(tmp_path / "x.png")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 1 and len(err) == 1 and "No space left" in err[0]

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import assert_one_error_line
 
@@ -200,20 +201,66 @@ def test_convergence_figure_without_closed_form(tmp_path):
 def test_every_figure_function_returns_the_path_written(tmp_path):
     s = le.simulate(BDC, 1.461)
     runs = [le.solve(BDC, "heuristic", lam0=l0) for l0 in (1.0, 2.0)]
-    paths = [plotting.stroke_figure(BDC, s, tmp_path / "a.png"),
-             plotting.stroke_figure(BDC, 1.461, tmp_path / "b", "pdf"),
-             plotting.fig2_figure(BDC, tmp_path / "c.png", runs=runs),
-             plotting.fig3_figure(BDC, runs[0].lam, tmp_path / "d.svg"),
-             plotting.lam_star_figure(tmp_path / "e.png")]
+    fine = le.simulate(BDC, runs[0].lam, options=le.SimOptions(n_grid=256))
+    paths = [plotting.stroke_figure(s, BDC, tmp_path / "a.png"),
+             plotting.stroke_figure(fine, BDC, tmp_path / "b", "pdf"),
+             plotting.fig2_figure(runs, BDC, tmp_path / "c.png",
+                                  lam_star=reference.lam_star(BDC)),
+             plotting.fig3_figure(fine, BDC, tmp_path / "d.svg"),
+             plotting.lam_star_figure(reference.lam_star_curves(EQ3, BDC), tmp_path / "e.png")]
     assert [p.name for p in paths] == ["a.png", "b.pdf", "c.png", "d.svg", "e.png"]
     for p in paths:
         assert_figure(p, p.suffix[1:])
     assert_no_temp_files(tmp_path)
 
 
+def test_figures_never_compute(tmp_path, monkeypatch):
+    """Figures take results: with the solvers and the integrator broken, every figure
+    is still drawn from results computed before."""
+    from linear_engine import comparison, solvers, stroke
+    s = le.simulate(EQ3, 1.04)
+    runs = [le.solve(EQ3, "heuristic", lam0=l0) for l0 in (1.0, 2.0)]
+    c = compare(EQ3, lam0=1.0, methods=("newton", "analytic"))
+    curves = reference.lam_star_curves(EQ3, BDC, n=20)
+    rows = [{"x_m": x, "converged": True, "lam": 1.0 + x, "power": 0.0} for x in (0.026, 0.03)]
+
+    def boom(*a, **k):
+        raise AssertionError("a figure computed")
+    for mod, name in ((stroke, "simulate"), (le, "simulate"), (solvers, "solve"), (le, "solve"),
+                      (comparison, "compare"), (reference, "lam_star"),
+                      (reference, "lam_star_curves")):
+        monkeypatch.setattr(mod, name, boom)
+    paths = [plotting.stroke_figure(s, EQ3, tmp_path / "a"),
+             plotting.fig2_figure(runs, EQ3, tmp_path / "b"),
+             plotting.fig3_figure(s, EQ3, tmp_path / "c"),
+             plotting.convergence_figure(c, EQ3, tmp_path / "d"),
+             plotting.lam_star_figure(curves, tmp_path / "e"),
+             *plotting.sweep_figures(rows, {"x_m": [0.026, 0.03]}, EQ3, tmp_path / "f")[0]]
+    for p in paths:
+        assert_figure(p)
+
+
+def test_lam_star_curves_are_the_closed_form():
+    c = reference.lam_star_curves(EQ3, BDC, x_m_max=0.05, n=7)
+    assert c["x_m"].shape == (7,) and c["x_m"][-1] == pytest.approx(0.05, rel=1e-14)
+    assert np.all(np.diff(c["x_m"]) > 0) and c["x_m"][0] > EQ3.x_s
+    for i in (0, 3, 6):
+        xm = float(c["x_m"][i])
+        assert c["lam"]["eq3, x0 = -x_s"][i] == reference.lam_star(EQ3.replace(x_m=xm))
+        assert c["lam"]["eq3, x0 = 0"][i] == reference.lam_star(EQ3.replace(x_m=xm, x0=0.0))
+        assert c["lam"]["bdc"][i] == reference.lam_star(BDC.replace(x_m=xm))
+    assert c["presets"]["bdc"] == (BDC.x_m, reference.lam_star(BDC))
+    assert c["lam_bound"] == EQ3.lam_bound and c["x_s"] == EQ3.x_s
+    # The printed Eq. 3 stays under its bound (docs/reference.md).
+    assert c["lam"]["eq3, x0 = -x_s"].max() < EQ3.lam_bound
+    with pytest.raises(le.ParameterError, match="x_m_max"):
+        reference.lam_star_curves(EQ3, BDC, x_m_max=EQ3.x_s)
+
+
 def test_importing_plotting_needs_no_display(tmp_path):
     code = ("import sys, linear_engine.plotting as p, linear_engine as le\n"
-            "p.stroke_figure(le.EngineParams.from_preset('paper-eq3'), 1.04, 'x.png')\n"
+            "q = le.EngineParams.from_preset('paper-eq3')\n"
+            "p.stroke_figure(le.simulate(q, 1.04), q, 'x.png')\n"
             "print('matplotlib.pyplot' in sys.modules)")
     rc, out, err = run_process(["-c", code], cwd=tmp_path)
     assert rc == 0, err
@@ -221,35 +268,14 @@ def test_importing_plotting_needs_no_display(tmp_path):
     assert_figure(tmp_path / "x.png")
 
 
-# -- files ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("given, fmt, expected", [
-    ("a.png", None, ("a.png", "png")), ("a", None, ("a.png", "png")),
-    ("a.svg", None, ("a.svg", "svg")), ("a.png", "pdf", ("a.pdf", "pdf")),
-    ("a.b", "svg", ("a.b.svg", "svg")), ("a.PDF", None, ("a.PDF", "pdf"))])
-def test_figure_path(given, fmt, expected):
-    path, f = plotting.figure_path(given, fmt)
-    assert (path.name, f) == expected
-
-
-def test_figure_path_bad_format():
-    with pytest.raises(le.ParameterError, match="format"):
-        plotting.figure_path("a.png", "jpg")
-
-
-def test_atomic_write_keeps_old_file_on_failure(tmp_path):
-    target = tmp_path / "f.txt"
-    target.write_text("old")
-
-    def broken(fh):
-        fh.write(b"half")
-        raise RuntimeError("boom")
-    with pytest.raises(RuntimeError):
-        plotting.atomic_write(target, broken)
-    assert target.read_text() == "old"
-    assert_no_temp_files(tmp_path)
-    plotting.atomic_write(target, lambda fh: fh.write(b"new"))
-    assert target.read_text() == "new"
-    assert_no_temp_files(tmp_path)
+def test_importing_linear_engine_does_not_import_matplotlib(tmp_path):
+    code = ("import sys, linear_engine as le, linear_engine.io, linear_engine.cli as cli\n"
+            "le.solve(le.EngineParams.from_preset('paper-eq3'), 'newton')\n"
+            "cli.main(['simulate', '--lam', '1.04'])\n"
+            "print('matplotlib' in sys.modules)")
+    rc, out, err = run_process(["-c", code], cwd=tmp_path)
+    assert rc == 0, err
+    assert out.strip().splitlines()[-1] == "False"
 
 
 # -- unwritable output: exit 2, one line, before any computation ------------------------------

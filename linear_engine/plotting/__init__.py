@@ -1,0 +1,25 @@
+"""Figures, and nothing else: each function takes results and writes one file.
+
+A figure takes what was computed (a :class:`~linear_engine.stroke.SimResult`,
+:class:`~linear_engine.results.SolveResult` runs, a
+:class:`~linear_engine.comparison.Comparison`, the curves of
+:func:`~linear_engine.reference.lam_star_curves`, a sweep's rows) and never
+runs a solver or an integration itself: the caller does (``reproduce``, the
+command line, your script). Each writes its file through
+:func:`linear_engine.io.atomic_write` to the path
+:func:`linear_engine.io.figure_path` resolves, and returns that path.
+
+Modules: :mod:`~.style` (sizes, colours, saving), :mod:`~.convergence`,
+:mod:`~.paper` (Figs. 2 and 3), :mod:`~.stroke` (one stroke with its force
+terms), :mod:`~.lam_star` (``lam*(x_m)``) and :mod:`~.sweep_maps`.
+``import linear_engine`` does not import this package (nor matplotlib).
+"""
+from ..io import FORMATS
+from .convergence import convergence_figure
+from .lam_star import lam_star_figure
+from .paper import fig2_figure, fig3_figure
+from .stroke import stroke_figure
+from .sweep_maps import sweep_figures, sweep_map_figure, sweep_slice
+
+__all__ = ["FORMATS", "convergence_figure", "fig2_figure", "fig3_figure", "stroke_figure",
+           "lam_star_figure", "sweep_map_figure", "sweep_figures", "sweep_slice"]
