@@ -258,24 +258,20 @@ def test_lam_star_curves_are_the_closed_form():
 
 
 def test_importing_plotting_needs_no_display(tmp_path):
-    code = ("import sys, linear_engine.plotting as p, linear_engine as le\n"
+    """``import linear_engine`` (and the CLI without --plot) never imports matplotlib; the
+    figures use it without pyplot (no global state, no GUI backend)."""
+    code = ("import sys, linear_engine as le, linear_engine.cli as cli\n"
             "q = le.EngineParams.from_preset('paper-eq3')\n"
+            "le.solve(q, 'newton')\n"
+            "cli.main(['simulate', '--lam', '1.04'])\n"
+            "print('matplotlib' in sys.modules)\n"
+            "import linear_engine.plotting as p\n"
             "p.stroke_figure(le.simulate(q, 1.04), q, 'x.png')\n"
             "print('matplotlib.pyplot' in sys.modules)")
     rc, out, err = run_process(["-c", code], cwd=tmp_path)
     assert rc == 0, err
-    assert out.strip() == "False"               # never pyplot: no global state, no GUI backend
+    assert out.strip().splitlines()[-2:] == ["False", "False"]
     assert_figure(tmp_path / "x.png")
-
-
-def test_importing_linear_engine_does_not_import_matplotlib(tmp_path):
-    code = ("import sys, linear_engine as le, linear_engine.io, linear_engine.cli as cli\n"
-            "le.solve(le.EngineParams.from_preset('paper-eq3'), 'newton')\n"
-            "cli.main(['simulate', '--lam', '1.04'])\n"
-            "print('matplotlib' in sys.modules)")
-    rc, out, err = run_process(["-c", code], cwd=tmp_path)
-    assert rc == 0, err
-    assert out.strip().splitlines()[-1] == "False"
 
 
 # -- unwritable output: exit 2, one line, before any computation ------------------------------

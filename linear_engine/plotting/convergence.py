@@ -22,14 +22,9 @@ def convergence_figure(comparison: Comparison, p: EngineParams, path, fmt: str |
         From :func:`linear_engine.comparison.compare`.
     p : EngineParams
         The parameters it was run on (for ``x_s``).
-    path : str or Path
-        Output file (see :func:`linear_engine.io.figure_path`).
-    fmt : {"png", "pdf", "svg"}, optional
-
-    Returns
-    -------
-    Path
-        The file written.
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
 
     Notes
     -----

@@ -25,14 +25,9 @@ def lam_star_figure(curves: dict, path, fmt: str | None = None) -> Path:
     ----------
     curves : dict
         From :func:`linear_engine.reference.lam_star_curves`.
-    path : str or Path
-        Output file (see :func:`linear_engine.io.figure_path`).
-    fmt : {"png", "pdf", "svg"}, optional
-
-    Returns
-    -------
-    Path
-        The file written.
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
     """
     fig = new_figure(COLUMN_IN, 3.0)
     ax = fig.subplots()

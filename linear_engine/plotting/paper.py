@@ -30,19 +30,14 @@ def fig2_figure(runs: Sequence[SolveResult], p: EngineParams, path, fmt: str | N
         Heuristic runs, e.g. ``[solve(p, "heuristic", lam0=l0) for l0 in (1, 2)]``.
     p : EngineParams
         The parameters they were run on (for ``x_s``).
-    path : str or Path
-        Output file (see :func:`linear_engine.io.figure_path`).
-    fmt : {"png", "pdf", "svg"}, optional
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
     lam_star : float, optional
         The closed-form ``lam*`` (:func:`linear_engine.reference.lam_star`),
         drawn as a line; None (or nan) draws none.
     title : str, optional
         Figure title (e.g. the preset name).
-
-    Returns
-    -------
-    Path
-        The file written.
     """
     fig = new_figure(DOUBLE_IN, 3.6)
     axes = fig.subplots(2, len(runs), sharex="col", sharey="row", squeeze=False)
@@ -92,15 +87,10 @@ def fig3_figure(sim: SimResult, p: EngineParams, path, fmt: str | None = None, *
         at the optimum ``lam`` (a fine output grid draws a smooth curve).
     p : EngineParams
         Its parameters (for ``x_s``).
-    path : str or Path
-        Output file (see :func:`linear_engine.io.figure_path`).
-    fmt : {"png", "pdf", "svg"}, optional
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
     title : str, optional
-
-    Returns
-    -------
-    Path
-        The file written.
     """
     s = sim
     fig = new_figure(COLUMN_IN, 3.6)

@@ -26,14 +26,9 @@ def stroke_figure(sim: SimResult, p: EngineParams, path, fmt: str | None = None)
         ``SimOptions(n_grid=...)`` draws smoother curves).
     p : EngineParams
         Its parameters.
-    path : str or Path
-        Output file (see :func:`linear_engine.io.figure_path`).
-    fmt : {"png", "pdf", "svg"}, optional
-
-    Returns
-    -------
-    Path
-        The file written.
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
 
     Notes
     -----

@@ -107,9 +107,11 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
     grid : dict
         ``{key: values}`` of the sweep.
     quantity : {"lam", "power", "energy_out", "frequency"}
-    path : str or Path
-    fmt : {"png", "pdf", "svg"}, optional
+    path, fmt : str or Path, {"png", "pdf", "svg"} or None
+        Output file and format, as :func:`linear_engine.io.figure_path`
+        resolves them; the file written is returned.
     title : str, optional
+        Replaces the default title (the quantity and the swept keys).
     """
     if quantity not in _QUANTITIES:
         raise ParameterError("quantity", quantity, f"must be one of {', '.join(_QUANTITIES)}")
