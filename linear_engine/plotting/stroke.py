@@ -12,7 +12,8 @@ from .style import (COLORS, DASHES, DOUBLE_IN, new_figure, panel_label, plain_lo
                     styled)
 
 _TERM_LABELS = {"left": "left gas", "kick": "kickback gas", "heat": "heat term H",
-                "friction": "friction", "load": "generator load"}
+                "friction": "friction", "load": "generator load",
+                "viscous": "viscous friction"}
 
 
 @styled
@@ -86,7 +87,7 @@ def stroke_figure(sim: SimResult, p: EngineParams, path, fmt: str | None = None)
     plain_log_ticks(ax_p.yaxis)
     ax_f.set(xlabel=r"position $x$ (mm)", ylabel="force along +x (kN)")
     ax_p.legend(loc="upper center")
-    ax_f.legend(loc="lower left" if at_rest else "upper right", ncols=2)
+    ax_f.legend(loc="lower left" if at_rest else "best", ncols=2)
     panel_label(ax_p, "(d) cylinder pressures")
     panel_label(ax_f, rf"(e) force terms at $\lambda$ = {lam:.6g}"
                       + (r", at rest ($v$ = 0)" if at_rest else ""))

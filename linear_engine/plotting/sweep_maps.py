@@ -13,7 +13,8 @@ from .style import COLORS, COLUMN_IN, new_figure, save, styled
 #: Units of the parameter keys (EngineParams), for axis labels.
 PARAM_UNITS = {"b_l": "m", "p_l": "Pa", "p_r": "Pa", "q_in": "J", "x_s": "m", "n": "–",
                "x_m": "m", "m_s": "kg", "x0": "m", "p_l_at": "m", "p_r_at": "m", "f_f": "N",
-               "c_e": "N s/m", "lam_min": "–", "lam_max": "–"}
+               "c_e": "N s/m", "c_f": "N s/m", "x_mr": "m", "n_r": "–", "lam_min": "–",
+               "lam_max": "–"}
 _QUANTITIES = {"lam": (r"$\lambda^*$", r"bore scale $\lambda^*$ with $x_{max} = x_s$", "–"),
                "power": ("mean power", "mean electrical power over the stroke", "W"),
                "energy_out": ("energy per stroke", "electrical energy per stroke", "J"),
