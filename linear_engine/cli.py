@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
-from .io import FORMATS, jsonable
+from .io import FORMATS, check_folder, jsonable
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
@@ -212,25 +212,10 @@ def load_params(args: argparse.Namespace) -> EngineParams:
     return p.replace(**changes) if changes else p
 
 
-def output_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """``folder`` after :func:`linear_engine.io.check_folder` (it can be made and written in),
-    the error under the option's name ``key`` and ``value`` (default: the folder).
-
-    Creates nothing, so a command refused later leaves no empty folder
-    behind: the writers make it.
-    """
-    from .io import check_folder
-    try:
-        return check_folder(folder)
-    except ParameterError as exc:
-        where = "" if value is None else f"its folder {str(folder)!r} "
-        raise ParameterError(key, exc.value if value is None else value,
-                             where + exc.rule) from None
-
-
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """:func:`output_folder`, then the folder is created (for writers that do not make it)."""
-    path = output_folder(key, folder, value)
+    """:func:`linear_engine.io.check_folder`, then the folder is created (for writers that
+    do not make it)."""
+    path = check_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
@@ -270,7 +255,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         except ParameterError as exc:      # the library's rule, under the option's name
             raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
                                  exc.value, exc.rule) from None
-        output_folder("--plot", plot_file.parent, args.plot)
+        check_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam, options=sim_options(args))
@@ -376,7 +361,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = output_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -420,7 +405,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = output_folder("--out", args.out)
+    out = check_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -479,7 +464,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if out.is_dir():
         raise ParameterError("--out", args.out, "must be a file name, not a folder")
     writable_folder("--out", out.parent, args.out)
-    plot_dir = output_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
@@ -507,7 +492,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     plots, note = [], None
     if plot_dir is not None:
         from .plotting import sweep_figures
-        plots, note = sweep_figures(table, table.grid, p, plot_dir, args.fmt)
+        plots, note = sweep_figures(table, p, plot_dir, args.fmt)
     failed = table.failed
     if args.json:
         doc = {"out": str(out), "grid": table.grid, "method": args.method,

@@ -95,7 +95,7 @@ def figure_path(path: str | os.PathLike, fmt: str | None = None) -> tuple[Path, 
     return given, own
 
 
-def check_folder(folder: str | os.PathLike) -> Path:
+def check_folder(key: str, folder: str | os.PathLike, value=None) -> Path:
     """``folder`` as a Path, after checking that it is, or can be made, a writable folder.
 
     Creates nothing (so a command refused later leaves no empty folder
@@ -103,23 +103,34 @@ def check_folder(folder: str | os.PathLike) -> Path:
     temporary file that is removed at once. The writers make the folder
     (:func:`atomic_write` does).
 
+    Parameters
+    ----------
+    key : str
+        The name the error gives (a parameter, or a command-line option).
+    folder : str or Path
+    value : optional
+        The value the error gives (default: ``folder``), e.g. the file asked
+        for when ``folder`` is its parent.
+
     Raises
     ------
     ParameterError
-        ``folder`` (the value as given) with the reason: a file on the way,
-        no permission, a read-only file system.
+        Naming ``key`` and ``value``, with the reason: a file on the way, no
+        permission, a read-only file system.
     """
     path = Path(folder)
+    where = "" if value is None else f"its folder {os.fspath(folder)!r} "
 
     def bad(reason):
-        return ParameterError("folder", os.fspath(folder), f"must be a writable folder ({reason})")
+        return ParameterError(key, os.fspath(folder) if value is None else value,
+                              f"{where}must be a writable folder ({reason})")
     probe_in = path
     while not probe_in.exists():
         if probe_in.parent == probe_in:
             raise bad("no existing parent")
         probe_in = probe_in.parent
     if not probe_in.is_dir():
-        raise bad("it is a file" if probe_in == path else f"{probe_in} is a file")
+        raise bad("it is a file" if probe_in == path else f"{str(probe_in)!r} is a file")
     try:
         fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=probe_in)
         os.close(fd)

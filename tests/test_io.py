@@ -152,14 +152,18 @@ def test_reproduce_api_refuses_before_writing(tmp_path):
 
 # -- check_folder -----------------------------------------------------------------------------
 def test_check_folder_makes_nothing(tmp_path):
-    assert le_io.check_folder(tmp_path / "a" / "b") == tmp_path / "a" / "b"
-    assert le_io.check_folder(tmp_path) == tmp_path
+    assert le_io.check_folder("out", tmp_path / "a" / "b") == tmp_path / "a" / "b"
+    assert le_io.check_folder("out", tmp_path) == tmp_path
     assert files_under(tmp_path) == []
     (tmp_path / "f").write_text("x")
     for bad in (tmp_path / "f", tmp_path / "f" / "sub"):
         with pytest.raises(le.ParameterError, match="writable folder.*is a file") as exc:
-            le_io.check_folder(bad)
-        assert exc.value.value == str(bad)
+            le_io.check_folder("--out", bad)
+        assert exc.value.key == "--out" and exc.value.value == str(bad)
+    with pytest.raises(le.ParameterError) as exc:              # the file asked for, in words
+        le_io.check_folder("--plot", tmp_path / "f", "f/x.png")
+    assert exc.value.value == "f/x.png"
+    assert exc.value.rule.startswith(f"its folder {str(tmp_path / 'f')!r} must be a writable")
     assert files_under(tmp_path) == ["f"]
 
 
@@ -171,7 +175,7 @@ def test_check_folder_read_only(tmp_path):
     try:
         for bad in (ro, ro / "new"):
             with pytest.raises(le.ParameterError, match="writable folder"):
-                le_io.check_folder(bad)
+                le_io.check_folder("out", bad)
     finally:
         ro.chmod(0o700)
     assert files_under(tmp_path) == ["ro"]

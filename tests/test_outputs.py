@@ -235,7 +235,7 @@ def test_figures_never_compute(tmp_path, monkeypatch):
              plotting.fig3_figure(s, EQ3, tmp_path / "c"),
              plotting.convergence_figure(c, EQ3, tmp_path / "d"),
              plotting.lam_star_figure(curves, tmp_path / "e"),
-             *plotting.sweep_figures(rows, {"x_m": [0.026, 0.03]}, EQ3, tmp_path / "f")[0]]
+             plotting.sweep_map_figure(rows, {"x_m": [0.026, 0.03]}, "lam", tmp_path / "f")]
     for p in paths:
         assert_figure(p)
 

@@ -2,7 +2,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 from matplotlib.ticker import MaxNLocator
@@ -169,17 +169,16 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
     return save(fig, path, fmt)
 
 
-def sweep_figures(rows: Iterable[dict], grid: dict, p: EngineParams, folder,
-                  fmt: str = "png") -> tuple[list[Path], str | None]:
+def sweep_figures(table, p: EngineParams, folder, fmt: str = "png"
+                  ) -> tuple[list[Path], str | None]:
     """The figures of a sweep into ``folder``: ``sweep_lam.<fmt>``, and ``sweep_power.<fmt>``
     when there is a generator load (``c_e > 0`` in ``p`` or in the grid).
 
     Parameters
     ----------
-    rows : iterable of dict
-        The sweep's rows (a ``SweepTable``'s, or :func:`~linear_engine.read_sweep`'s).
-    grid : dict
-        ``{key: values}`` of the sweep.
+    table : SweepTable
+        The sweep's result (:func:`~linear_engine.sweep` or
+        :func:`~linear_engine.read_sweep`): its rows and its ``grid``.
     p : EngineParams
         The base parameters of the sweep.
     folder : str or Path
@@ -191,7 +190,7 @@ def sweep_figures(rows: Iterable[dict], grid: dict, p: EngineParams, folder,
         The paths written and the note of :func:`sweep_slice` (None when
         nothing was held fixed).
     """
-    rows = list(rows)
+    rows, grid = list(table), table.grid
     folder = Path(folder)
     loaded = p.c_e > 0 or any(v > 0 for v in grid.get("c_e", ()))
     paths = [sweep_map_figure(rows, grid, q, folder / f"sweep_{q}", fmt)
