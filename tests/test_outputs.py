@@ -379,3 +379,19 @@ def test_reproduce_takes_the_shared_parameter_options(tmp_path, capsys):
     assert doc["presets"]["paper-bdc"]["lam_star"] == pytest.approx(reference.lam_star(p),
                                                                      rel=1e-14)
     assert not (tmp_path / "fig2_paper-eq3.png").exists()
+
+
+def test_contour_labels_sit_inside_the_frame():
+    """On a coarse grid a contour line is a few vertices on the edges: its label goes
+    inside, where the frame cannot cut it, or nowhere."""
+    from matplotlib.figure import Figure
+    from linear_engine.plotting.sweep_maps import _label_points
+
+    vx, vy = np.array([0.026, 0.034]), np.array([0.0, 40.0])       # 2 x 2: no inner vertex
+    z = np.outer(vx, vy).T                                    # straight contour lines
+    cs = Figure().subplots().contour(vx, vy, z, levels=[0.2, 0.5, 1.0, 1.3])
+    points = _label_points(cs, vx, vy)
+    assert len(points) >= 2
+    for x, y in points:
+        u, w = (x - vx[0]) / (vx[-1] - vx[0]), (y - vy[0]) / (vy[-1] - vy[0])
+        assert 0.1 < u < 0.9 and 0.1 < w < 0.9, (u, w)

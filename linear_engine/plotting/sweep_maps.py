@@ -77,6 +77,10 @@ def _label_points(cs, vx: np.ndarray, vy: np.ndarray, margin: float = 0.1) -> li
         for seg in segs:
             if len(seg) < 2:
                 continue
+            # Between the vertices too: on a coarse grid a line may be two vertices on edges.
+            t = np.linspace(0.0, 1.0, 9)[:-1, None, None]
+            seg = np.concatenate([(seg[:-1] + t * (seg[1:] - seg[:-1])).transpose(1, 0, 2)
+                                  .reshape(-1, 2), seg[-1:]])
             u, w = (seg[:, 0] - x0) / (x1 - x0), (seg[:, 1] - y0) / (y1 - y0)
             inside = np.minimum(np.minimum(u, 1 - u), np.minimum(w, 1 - w))
             i = int(np.argmax(inside))
