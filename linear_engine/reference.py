@@ -22,8 +22,8 @@ from scipy.optimize import brentq
 
 from .params import EngineParams, ParameterError, kick_head, kick_index
 
-__all__ = ["force", "work", "work_terms", "lam_star", "lam_star_curves", "moves", "x_max",
-           "dx_max_dlam", "t_turn"]
+__all__ = ["force", "work", "work_terms", "lam_star", "lam_star_curves", "LAM_STAR_READINGS",
+           "moves", "x_max", "dx_max_dlam", "t_turn"]
 
 # Largest k tried for the upper bracket x_m - (x_m - x0) 2^-k; beyond ~50 the
 # point is within a few ulps of x_m and stops being distinct from it.
