@@ -214,15 +214,24 @@ def test_every_figure_function_returns_the_path_written(tmp_path):
     assert_no_temp_files(tmp_path)
 
 
-def test_figures_never_compute(tmp_path, monkeypatch):
+@pytest.fixture(scope="module")
+def computed():
+    """What the figures draw, computed once: a stroke, heuristic runs, a comparison,
+    the lam*(x_m) curves and the rows of a 3 x 2 sweep."""
+    rows = [{"x_m": x, "q_in": q, "converged": True, "lam": x * q, "power": 0.0}
+            for x in (0.026, 0.03, 0.034) for q in (20.0, 25.0)]
+    return {"s": le.simulate(EQ3, 1.04),
+            "runs": [le.solve(EQ3, "heuristic", lam0=l0) for l0 in (1.0, 2.0)],
+            "c": compare(EQ3, lam0=1.0, methods=("newton", "heuristic", "analytic")),
+            "curves": reference.lam_star_curves(EQ3, BDC, n=20), "rows": rows,
+            "grid": {"x_m": [0.026, 0.03, 0.034], "q_in": [20.0, 25.0]}}
+
+
+def test_figures_never_compute(tmp_path, monkeypatch, computed):
     """Figures take results: with the solvers and the integrator broken, every figure
     is still drawn from results computed before."""
     from linear_engine import comparison, solvers, stroke
-    s = le.simulate(EQ3, 1.04)
-    runs = [le.solve(EQ3, "heuristic", lam0=l0) for l0 in (1.0, 2.0)]
-    c = compare(EQ3, lam0=1.0, methods=("newton", "analytic"))
-    curves = reference.lam_star_curves(EQ3, BDC, n=20)
-    rows = [{"x_m": x, "converged": True, "lam": 1.0 + x, "power": 0.0} for x in (0.026, 0.03)]
+    s, runs, c, curves = (computed[k] for k in ("s", "runs", "c", "curves"))
 
     def boom(*a, **k):
         raise AssertionError("a figure computed")
@@ -235,7 +244,7 @@ def test_figures_never_compute(tmp_path, monkeypatch):
              plotting.fig3_figure(s, EQ3, tmp_path / "c"),
              plotting.convergence_figure(c, EQ3, tmp_path / "d"),
              plotting.lam_star_figure(curves, tmp_path / "e"),
-             plotting.sweep_map_figure(rows, {"x_m": [0.026, 0.03]}, "lam", tmp_path / "f")]
+             plotting.sweep_map_figure(computed["rows"], computed["grid"], "lam", tmp_path / "f")]
     for p in paths:
         assert_figure(p)
 
@@ -395,3 +404,34 @@ def test_contour_labels_sit_inside_the_frame():
     for x, y in points:
         u, w = (x - vx[0]) / (vx[-1] - vx[0]), (y - vy[0]) / (vy[-1] - vy[0])
         assert 0.1 < u < 0.9 and 0.1 < w < 0.9, (u, w)
+
+
+def test_every_figure_is_legible_and_labelled(tmp_path, monkeypatch, computed):
+    """At the size written (3.5 in a column, 7 in two): no text under 6 pt, and every
+    axis that shows tick labels has a label with its unit in parentheses (counts such as
+    the iteration number excepted)."""
+    from matplotlib.figure import Figure
+    drawn = []
+    real = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig",
+                        lambda self, *a, **k: (drawn.append(self), real(self, *a, **k))[1])
+    s, runs, c, rows = (computed[k] for k in ("s", "runs", "c", "rows"))
+    plotting.stroke_figure(s, EQ3, tmp_path / "a")
+    plotting.fig2_figure(runs, EQ3, tmp_path / "b", lam_star=reference.lam_star(EQ3))
+    plotting.fig3_figure(s, EQ3, tmp_path / "c")
+    plotting.convergence_figure(c, EQ3, tmp_path / "d")
+    plotting.lam_star_figure(computed["curves"], tmp_path / "e")
+    plotting.sweep_map_figure(rows, computed["grid"], "lam", tmp_path / "f")
+    plotting.sweep_map_figure(rows[::2], {"x_m": [0.026, 0.03, 0.034]}, "lam", tmp_path / "g")
+    assert len(drawn) == 7
+    for fig in drawn:
+        width = fig.get_size_inches()[0]
+        assert width in (3.5, 4.1, 7.0), width
+        for text in fig.findobj(lambda o: hasattr(o, "get_fontsize") and hasattr(o, "get_text")):
+            if text.get_text().strip() and text.get_visible():
+                assert text.get_fontsize() >= 6, (text.get_text(), text.get_fontsize())
+        for ax in fig.axes:
+            for axis, label in ((ax.xaxis, ax.get_xlabel()), (ax.yaxis, ax.get_ylabel())):
+                shown = [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()]
+                if shown and label != "iteration":
+                    assert "(" in label and label.rstrip().endswith(")"), (fig, label)
