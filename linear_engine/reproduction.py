@@ -6,7 +6,8 @@ printed; ``paper-bdc``: ``p_l`` read at ``x = +x_s``), simulates the stroke
 at the result, computes the closed-form ``lam*(x_m)`` curves, and hands
 these results to the figures of :mod:`linear_engine.plotting` (Fig. 2 (a, b)
 and Fig. 3 of each preset, the ``lam*(x_m)`` figure); then it writes
-``report.md``. The presets and parameters are checked before anything is written.
+``report.md``. The folder, format, presets and parameters are checked before anything is
+written.
 Every number in the report is computed by the run, except the paper's own
 ``lam = 1.461`` (:data:`linear_engine.comparison.PAPER_LAM`) and the bore it
 implies, ``PAPER_LAM * b_l``.
@@ -65,8 +66,15 @@ def reproduce(out_dir: str | os.PathLike, fmt: str = "png", *, tol: float = DEFA
         step); ``lam_star_xm`` (extremes of the
         curves); ``paths`` (figure and report paths, as str);
         ``all_converged``.
+
+    Raises
+    ------
+    ParameterError
+        Before anything is written: a folder that cannot be written, a format
+        not in :data:`linear_engine.io.FORMATS`, an unknown preset, bad
+        parameters.
     """
-    out = Path(out_dir)
+    out = io.check_folder("out_dir", out_dir)
     fmt = io.check_format(fmt)
     paths: dict[str, str] = {}
     presets: dict[str, dict] = {}

@@ -147,7 +147,10 @@ def test_reproduce_api_refuses_before_writing(tmp_path):
         reproduce(tmp_path / "r", names=("paper-eq3", "nope"))
     with pytest.raises(le.ParameterError, match="q_in"):
         reproduce(tmp_path / "r", changes={"q_in": -1.0})
-    assert files_under(tmp_path) == []
+    (tmp_path / "file").write_text("x")
+    with pytest.raises(le.ParameterError, match="out_dir.*writable folder"):
+        reproduce(tmp_path / "file" / "r")
+    assert files_under(tmp_path) == ["file"]
 
 
 # -- check_folder -----------------------------------------------------------------------------
