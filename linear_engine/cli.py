@@ -15,12 +15,11 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
+from .io import FORMATS, check_folder, jsonable
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import jsonable
 from .sweeps.store import one_line as _one_line
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
@@ -153,7 +152,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def format_arg(sp, help_text, default="png"):
     """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
-    from .plotting import FORMATS
     sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
 
 
@@ -212,29 +210,14 @@ def load_params(args: argparse.Namespace) -> EngineParams:
 
 
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """``folder``, created if missing, after checking that a file can be written in it.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``key`` and ``value`` (default: the folder) when the folder
-        cannot be made or written in.
-    """
-    path = Path(folder)
-    where = "" if value is None else f"its folder {str(path)!r} "
-
-    def bad(reason):
-        return ParameterError(key, str(path) if value is None else value,
-                              f"{where}must be a writable folder ({reason})")
-    if path.exists() and not path.is_dir():
-        raise bad("it is a file")
+    """:func:`linear_engine.io.check_folder`, then the folder is created (for writers that
+    do not make it)."""
+    path = check_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=path)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
-        raise bad(exc.strerror or type(exc).__name__) from None
+        raise ParameterError(key, str(folder) if value is None else value,
+                             f"must be a writable folder ({exc.strerror or exc})") from None
     return path
 
 
@@ -263,17 +246,19 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         raise ParameterError("lam", lam, "must be a finite number > 0")
     plot_file = None
     if args.plot is not None:
-        from .plotting import figure_path
-        plot_file, fmt = figure_path(args.plot, args.fmt)
-        if plot_file.is_dir():
-            raise ParameterError("--plot", args.plot, "must be a file name, not a folder")
-        writable_folder("--plot", plot_file.parent, args.plot)
+        from .io import figure_path
+        try:
+            plot_file, fmt = figure_path(args.plot, args.fmt)
+        except ParameterError as exc:      # the library's rule, under the option's name
+            raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
+                                 exc.value, exc.rule) from None
+        check_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
-        plot_file = stroke_figure(p, s, plot_file, fmt)
+        plot_file = stroke_figure(s, p, plot_file, fmt)
     if args.json:
         doc = s.to_dict()
         if plot_file is not None:
@@ -373,7 +358,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -417,7 +402,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = writable_folder("--out", args.out)
+    out = check_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -460,7 +445,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     from .solvers import DEFAULT_TOL
     from .sweeps import parse_grid, read_sweep, sweep
-    from .sweeps.store import check_folder
 
     p = load_params(args)
     grid = parse_grid(args.grid)

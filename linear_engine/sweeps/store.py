@@ -36,10 +36,11 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
+from ..io import check_folder
 from ..params import ParameterError
 from .grid import Grid
 
-__all__ = ["RESULT_COLUMNS", "columns", "one_line", "read_sweep", "check_out", "check_folder",
+__all__ = ["RESULT_COLUMNS", "columns", "one_line", "read_sweep", "check_out",
            "CsvStore"]
 
 #: The columns after ``index`` and the swept keys, in CSV order.
@@ -218,31 +219,6 @@ def _missing_folders(folder: Path) -> list[Path]:
             break
         folder = folder.parent
     return missing
-
-
-def check_folder(key: str, folder: str | os.PathLike, value: Any = None) -> None:
-    """That ``folder`` is, or could be created as, a writable folder; touches nothing.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``key`` and ``value`` (default: the folder).
-    """
-    path = Path(folder)
-    where = "" if value is None else f"its folder {str(path)!r} "
-
-    def bad(reason):
-        return ParameterError(key, str(path) if value is None else value,
-                              f"{where}must be a writable folder ({reason})")
-    missing = _missing_folders(path)
-    first = missing[-1].parent if missing else path
-    try:
-        if not first.is_dir():
-            raise bad("it is a file" if not missing else f"{str(first)!r} is a file")
-    except OSError as exc:
-        raise bad(exc.strerror or type(exc).__name__) from None
-    if not os.access(first, os.W_OK | os.X_OK):
-        raise bad(f"{str(first)!r}: permission denied")
 
 
 def check_out(path: Path, resume: bool) -> None:
