@@ -19,7 +19,7 @@ import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
-from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError, read_toml
 from .results import jsonable
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
@@ -84,8 +84,8 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "format of --plot (default: from the suffix of FILE, else png)", None)
     sp.set_defaults(func=cmd_simulate)
 
-    def solver_args(sp, lam0_help):
-        sp.add_argument("--lam0", default="1.0", metavar="L", help=lam0_help)
+    def solver_args(sp, lam0_help, lam0_default=None):
+        sp.add_argument("--lam0", default=lam0_default, metavar="L", help=lam0_help)
         sp.add_argument("--tol", default=None, metavar="T",
                         help="tolerance on |x_max - x_s|, m (default 1e-12)")
 
@@ -93,7 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Find the bore scale lam whose stroke turns at x_s.")
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
-    solver_args(sp, "start value of lam (default 1.0)")
+    solver_args(sp, "start value of lam (default 1.0, or the nearer of lam_min, lam_max "
+                    "when 1.0 lies outside them)")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable), "
                                               "e.g. max_iter=20, s0=0.25, n_mesh=80")
@@ -102,7 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("compare", parents=[common], help="every method side by side",
                         description="Run every method from the same lam0 and tabulate them "
                                     "with the closed-form reference.")
-    solver_args(sp, "start value of lam for every method (default 1.0)")
+    solver_args(sp, "start value of lam for every method (default as for solve)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
@@ -119,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
     solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
-                    "start from a neighbour's lam)")
+                    "start from a neighbour's lam)", "1.0")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable)")
     sp.add_argument("--out", required=True, metavar="FILE.csv",
@@ -206,12 +207,30 @@ def load_params(args: argparse.Namespace) -> EngineParams:
 
     All ``--set`` items are applied in one ``replace``, so the rules see the
     final set (``--set x_s=0.03 --set x_m=0.04`` works in either order).
+    Where each key that was not set comes from (the preset, the file) is kept
+    in ``args.origins`` for :func:`main`'s error line.
     """
+    changes = parse_set_items(args.set_items)
+    args.origins = {k: f"the preset {args.preset}" for k in EngineParams.keys()}
     p = EngineParams.from_preset(args.preset)
     if args.params is not None:
-        p = EngineParams.from_toml(args.params, base=p)
-    changes = parse_set_items(args.set_items)
+        items = read_toml(args.params)
+        args.origins.update((k, f"the file {args.params}") for k in items)
+        for k in changes:
+            args.origins.pop(k, None)
+        p = EngineParams.from_dict(items, base=p)
+    for k in changes:
+        args.origins.pop(k, None)
     return p.replace(**changes) if changes else p
+
+
+def _with_origin(exc: ParameterError, args: argparse.Namespace) -> str:
+    """The library's error, plus where its value came from when the user did not type it."""
+    origin = getattr(args, "origins", {}).get(exc.key)
+    if origin is None:
+        return str(exc)
+    return (f"{exc} ({exc.key} = {exc.value!r} came from {origin}, not from the command "
+            f"line: set it with --set {exc.key}=VALUE)")
 
 
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
@@ -262,8 +281,6 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam = parse_float("lam", args.lam, "must be a finite number > 0")
-    if not math.isfinite(lam) or lam <= 0:
-        raise ParameterError("lam", lam, "must be a finite number > 0")
     plot_file = None
     if args.plot is not None:
         from .plotting import figure_path
@@ -314,9 +331,11 @@ def sim_options(args: argparse.Namespace):
         raise ParameterError("--sim", " ".join(args.sim_items), str(exc)) from None
 
 
-def _solver_inputs(args) -> tuple[float, float | None]:
-    lam0 = parse_float("lam0", args.lam0, "must be a finite number > 0")
-    tol = None if args.tol is None else parse_float("tol", args.tol, "must be a finite number > 0")
+def _solver_inputs(args) -> tuple[float | None, float | None]:
+    """``--lam0`` and ``--tol`` as numbers (None where not given: the library's defaults)."""
+    rule = "must be a finite number > 0"
+    lam0 = None if args.lam0 is None else parse_float("lam0", args.lam0, rule)
+    tol = None if args.tol is None else parse_float("tol", args.tol, rule)
     return lam0, tol
 
 
@@ -341,6 +360,7 @@ def _parse_options(items: Sequence[str]) -> dict[str, Any]:
 
 def _solve_rows(r, p: EngineParams) -> list[tuple[str, str]]:
     rows = [("method", r.method), ("converged", "yes" if r.converged else "NO"),
+            ("cause", r.cause.value),
             ("lam", f"{r.lam:.12g}"),
             ("kickback bore", f"{r.lam * p.b_l * 1e3:.6g} mm (b_r = lam * b_l)"),
             ("x_max", f"{r.x_max:.12g} m"),
@@ -390,15 +410,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print_json(doc, p)
         return EXIT_OK if c.all_converged else EXIT_FAILED
     ref = c.lam_ref
-    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {lam0:g}, "
+    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {c.lam0:g}, "
           f"tol = {c.tol:g} m")
     head = ("method", "lam", "|lam - lam*|", "|x_max - x_s| m", "iter", "n_sim", "time ms",
-            "converged")
+            "cause")
     rows = [head]
     for r in c.results:
         err = f"{abs(r.lam - ref):.1e}" if math.isfinite(ref) and math.isfinite(r.lam) else "-"
         rows.append((r.method, f"{r.lam:.12f}", err, f"{abs(r.residual):.1e}", str(r.iterations),
-                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", "yes" if r.converged else "NO"))
+                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", r.cause.value))
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
     for row in rows:
         print("  ".join(cell.rjust(w) if i else cell.ljust(w)
@@ -563,7 +583,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except ParameterError as exc:
-        _print_error(str(exc))
+        _print_error(_with_origin(exc, args))
         return EXIT_BAD_INPUT
     except IntegrationError as exc:
         _print_error(str(exc))

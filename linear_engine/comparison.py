@@ -6,8 +6,8 @@ import math
 
 from . import reference
 from .params import EngineParams
-from .results import SolveResult
-from .solvers import DEFAULT_TOL, METHODS, solve
+from .results import Cause
+from .solvers import DEFAULT_TOL, METHODS, default_start, solve
 
 __all__ = ["Comparison", "compare", "PAPER_LAM"]
 
@@ -34,7 +34,8 @@ class Comparison:
 
     @property
     def all_converged(self) -> bool:
-        return all(r.converged for r in self.results)
+        """Every method that applies converged (``Cause.NOT_APPLICABLE`` results aside)."""
+        return all(r.converged or r.cause is Cause.NOT_APPLICABLE for r in self.results)
 
     def to_dict(self) -> dict:
         return {"lam_ref": None if math.isnan(self.lam_ref) else self.lam_ref,
@@ -43,28 +44,20 @@ class Comparison:
                 "results": [r.to_dict() for r in self.results]}
 
 
-def reference_lam(p: EngineParams) -> float:
-    """Closed-form ``lam*``, or nan where it does not apply."""
-    try:
-        return reference.lam_star(p)
-    except ValueError:
-        return math.nan
-
-
-def compare(p: EngineParams, lam0: float = 1.0, tol: float = DEFAULT_TOL,
+def compare(p: EngineParams, lam0: float | None = None, tol: float = DEFAULT_TOL,
             methods: tuple = METHODS, options: dict | None = None,
             sim_options=None) -> Comparison:
     """Run ``methods`` from the same ``lam0`` with the same ``tol``.
 
-    ``analytic`` is skipped where the closed form does not apply (``c_e > 0``).
-    ``options`` maps a method name to its keyword options; ``sim_options``
-    (a ``SimOptions``) applies to every method's strokes.
+    ``lam0 = None`` is ``solve``'s default start
+    (:func:`~linear_engine.solvers.default_start`). A method that does not
+    apply (``analytic`` with ``c_e > 0``) gives its result with
+    ``Cause.NOT_APPLICABLE`` like any other. ``options`` maps a method name
+    to its keyword options; ``sim_options`` (a ``SimOptions``) applies to
+    every method's strokes.
     """
     options = options or {}
-    results: list[SolveResult] = []
-    for m in methods:
-        if m == "analytic" and p.c_e > 0:
-            continue
-        results.append(solve(p, m, lam0=lam0, tol=tol, sim_options=sim_options,
-                             **options.get(m, {})))
-    return Comparison(tuple(results), reference_lam(p), float(lam0), float(tol))
+    start = default_start(p) if lam0 is None else lam0
+    results = tuple(solve(p, m, lam0=start, tol=tol, sim_options=sim_options,
+                          **options.get(m, {})) for m in methods)
+    return Comparison(results, reference.lam_star_or_nan(p), float(start), float(tol))

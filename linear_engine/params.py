@@ -113,6 +113,7 @@ class EngineParams:
         for key, rule, ok in self._rules():
             if not ok:
                 raise ParameterError(key, getattr(self, key), rule)
+        check_finite_forces(self, self.lam_max, "lam_max")
 
     def _rules(self):
         """(key, rule, holds) for every rule; checked in this order."""
@@ -177,14 +178,7 @@ class EngineParams:
         base : EngineParams, str or None
             The parameter set (or preset name) the file's keys override.
         """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise ParameterError("file", str(path), "must be UTF-8 text") from None
-        return cls.from_dict(_parse_toml(text, str(path)), base=base)
+        return cls.from_dict(read_toml(path), base=base)
 
     def replace(self, **changes: Any) -> "EngineParams":
         """A validated copy with ``changes`` applied."""
@@ -205,6 +199,55 @@ class EngineParams:
     def lam_bound(self) -> float:
         """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (docs/reference.md)."""
         return math.sqrt(self.p_l / self.p_r)
+
+
+#: The largest force (N), load coefficient (N s/m) and power of a length
+#: that a parameter set may produce: squares and products of two stay
+#: finite in double precision (max ~1.8e308), as the stroke's own arithmetic needs.
+MAGNITUDE_MAX = 1e150
+
+
+def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None:
+    """Raise ParameterError if a force of the stroke at bore scale ``lam`` (at
+    ``x0`` or ``x_s``), a power of a length in it, or ``c_e`` exceeds
+    ``MAGNITUDE_MAX`` in magnitude (docs/model.md, "Keys"): the model's
+    arithmetic would overflow double precision. Computed in logarithms, so
+    the check itself cannot overflow. The key blamed is the one that makes
+    the largest factor (``key`` for ``lam``).
+    """
+    log_max = math.log(MAGNITUDE_MAX)
+    n = p.n
+
+    def power(base, base_key, expo=n, small_key=None):
+        """(key, log of base ** +-expo); a small base is blamed on ``small_key``."""
+        lb = math.log(base)
+        blame = "n" if abs(expo) > 10 * abs(lb) else (base_key if lb > 0 or small_key is None
+                                                      else small_key)
+        return blame, abs(expo * lb)
+    log_area = math.log(math.pi / 4) + 2 * math.log(p.b_l)
+    checks = [("b_l", 2 * math.log(p.b_l)), ("c_e", math.log(p.c_e) if p.c_e > 0 else -math.inf),
+              ("f_f", math.log(p.f_f) if p.f_f > 0 else -math.inf), (key, 2 * abs(math.log(lam)))]
+    for x, x_key in ((p.x0, "x0"), (p.x_s, "x_s")):
+        left = [("b_l", log_area), ("p_l", math.log(p.p_l)),
+                power((p.x_m + p.p_l_at) / (p.x_m + x), "p_l_at", small_key=x_key)]
+        kick = [(key, 2 * math.log(lam)), ("b_l", log_area), ("p_r", math.log(p.p_r)),
+                power((p.x_m - p.p_r_at) / (p.x_m - x), "p_r_at", small_key=x_key)]
+        checks += [power(p.x_m + x, "x_m", small_key=x_key), power(p.x_m - x, "x_m", small_key=x_key)]
+        for term in (left, kick):
+            checks.append((max(term, key=lambda t: t[1])[0], sum(t[1] for t in term)))
+    checks += [power(p.x_m + p.p_l_at, "x_m", small_key="p_l_at"),
+               power(p.x_m - p.p_r_at, "x_m", small_key="p_r_at"),
+               power(p.x_m - p.x_s, "x_m", n - 1, small_key="x_s")]
+    if p.q_in > 0:
+        heat = [("q_in", math.log(p.q_in)), power(p.x_m - p.x_s, "x_m", n - 1, "x_s")]
+        checks.append((max(heat, key=lambda t: t[1])[0], sum(t[1] for t in heat)))
+    for blame, log_value in checks:
+        if log_value > log_max:
+            value = lam if blame == key else getattr(p, blame)
+            raise ParameterError(blame, value, f"too large (or small) for double precision: "
+                                 f"with it a force, a load or a power of a length in the stroke "
+                                 f"at lam = {lam:g} exceeds {MAGNITUDE_MAX:g} (SI units), "
+                                 "where the model's arithmetic overflows")
 
 
 def _shown(key: Any) -> str:
@@ -230,6 +273,24 @@ def _check_keys(values: Mapping[str, Any]) -> None:
     for key in values:
         if key not in valid:
             raise ParameterError(_shown(key), values[key], f"unknown key; valid keys: {', '.join(valid)}")
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The ``key = value`` items of a flat TOML parameter file (keys not yet checked).
+
+    Raises
+    ------
+    ParameterError
+        With key ``"file"`` for a file that cannot be read or is not flat TOML.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError("file", str(path), "must be UTF-8 text") from None
+    return _parse_toml(text, str(path))
 
 
 def _parse_toml(text: str, where: str) -> dict[str, Any]:

@@ -226,6 +226,14 @@ def lam_star(p: EngineParams) -> float:
     return math.sqrt(drive / float(kick))
 
 
+def lam_star_or_nan(p: EngineParams) -> float:
+    """:func:`lam_star`, or nan where it does not apply (``c_e > 0``, or no ``lam`` reaches ``x_s``)."""
+    try:
+        return lam_star(p)
+    except ValueError:
+        return math.nan
+
+
 def moves(p: EngineParams, lam: float) -> bool:
     """Whether the piston starts moving right: ``F(x0) > 0`` at rest.
 

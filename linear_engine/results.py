@@ -79,6 +79,10 @@ class SolveResult:
         Wall time, s.
     message : str
         What happened; on failure, the cause and what to try.
+    cause : Cause
+        Why the solve ended, as data: ``Cause.CONVERGED`` exactly when
+        ``converged``, else one of the other documented values (``to_dict``
+        gives its string value).
     history : tuple of Iterate
         One entry per iterate, first to last.
     lam0, tol : float
@@ -100,6 +104,7 @@ class SolveResult:
     n_sim: int
     time_s: float
     message: str
+    cause: Cause
     history: tuple
     lam0: float
     tol: float
@@ -120,6 +125,7 @@ class SolveResult:
     def to_dict(self) -> dict:
         """JSON-ready fields (history as a list of dicts; nan as None)."""
         d = dataclasses.asdict(self)
+        d["cause"] = self.cause.value
         d["power"], d["frequency"] = self.power, self.frequency
         return jsonable(d)
 

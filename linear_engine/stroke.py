@@ -32,7 +32,7 @@ import numpy as np
 from . import model
 from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable, creep_error,
                      free_stroke_reaches_head, free_work, head_error, rest_point, stiffness)
-from .params import EngineParams, ParameterError, check_int, check_positive
+from .params import EngineParams, ParameterError, check_finite_forces, check_int, check_positive
 
 __all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
 
@@ -300,12 +300,14 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         ``reaches_head`` when the piston comes within ``HEAD_GAP * x_m`` of
         the kickback head (decided before integrating when ``c_e = 0``).
     ParameterError
-        When ``lam`` is not a finite number > 0, or the piston moves and
+        When ``lam`` is not a finite number > 0 or its kickback force
+        overflows (:func:`~linear_engine.params.check_finite_forces`), or the piston moves and
         ``x0`` lies within ``HEAD_GAP x_m`` of the left head (see
         :func:`check_resolvable`).
     """
     check_positive("lam", lam)
     lam = float(lam)
+    check_finite_forces(p, lam)
     opts = options or SimOptions()
     f0 = float(model.force(p, p.x0, 0.0, lam))
     if f0 <= 0:

@@ -10,6 +10,7 @@ import pytest
 
 import linear_engine as le
 from linear_engine import reference as ref
+from linear_engine.results import Cause
 from linear_engine.solvers import scipy_baseline
 from linear_engine.solvers.base import Problem
 from linear_engine.solvers.scipy_baseline import x_max_scipy
@@ -62,9 +63,11 @@ def test_heuristic_history_starts_at_lam0_and_counts(lam0):
     r = le.solve(BDC, "heuristic", lam0)
     assert r.history[0].lam == lam0
     assert len(r.history) == r.iterations + 1
-    # Every iterate is one stroke (none on the flat branch here); the
+    # Every iterate is one stroke (none on the flat branch here), and one more
+    # where the schedule integrated an iterate again at the decisive level; the
     # re-check of solve hits the evaluator's cache.
-    assert r.n_sim - r.info["n_check"] == len({h.lam for h in r.history})
+    assert r.info["n_check"] == 0
+    assert r.n_sim == len({h.lam for h in r.history}) + r.info["n_again"]
     # record() fills in the step between consecutive iterates.
     for a, b in zip(r.history, r.history[1:]):
         assert a.step == pytest.approx(b.lam - a.lam, abs=1e-15)
@@ -85,14 +88,14 @@ def test_heuristic_first_steps_follow_eqs_6_to_8():
 def test_scipy_counts_every_integration():
     r = le.solve(EQ3, "scipy", 1.0)
     # One solve_ivp call per evaluated lam (all move), plus the re-check by simulate.
-    assert r.n_sim - r.info["n_check"] == len(r.history) + 1
+    assert r.n_sim - r.info["n_check"] == len(r.history) and r.info["n_check"] == 1
     assert r.history[0].lam == EQ3.lam_min and r.history[1].lam == EQ3.lam_max
 
 
 def test_analytic_is_one_iterate():
     r = le.solve(BDC, "analytic", 1.0)
     assert len(r.history) == 1 and r.history[0].lam == r.lam
-    assert r.n_sim - r.info["n_check"] == 1     # only the re-check integrates
+    assert r.n_sim == r.info["n_check"] == 1     # only the re-check integrates
 
 
 def test_scipy_with_generator_load_agrees_with_heuristic():
@@ -108,7 +111,7 @@ def test_scipy_with_generator_load_agrees_with_heuristic():
 # -- failure causes ------------------------------------------------------------
 def test_heuristic_max_iter_is_named():
     r = le.solve(EQ3, "heuristic", 1.0, max_iter=1)
-    assert not r.converged
+    assert not r.converged and r.cause is Cause.MAX_ITERATIONS
     assert "max_iter = 1 reached" in r.message
     assert r.iterations == 1 and len(r.history) == 2
 
@@ -119,8 +122,8 @@ def test_heuristic_max_iter_is_named():
 def test_root_outside_bounds(method, bounds, which):
     p = EQ3.replace(**bounds)
     r = le.solve(p, method, min(max(1.0, p.lam_min), p.lam_max))
-    assert not r.converged
-    assert "root outside bounds" in r.message and which in r.message
+    assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS
+    assert which in r.message
     assert _inside(p, r.history) or method == "analytic"
 
 
@@ -133,27 +136,27 @@ def test_heuristic_stops_on_a_bound_pointing_outward():
 def test_scipy_reports_an_unbracketed_root():
     p = EQ3.replace(lam_max=1.0)
     out = scipy_baseline.run(Problem(p, 1.0, 1e-12, XmaxEvaluator(p)), scipy_baseline.Options())
-    assert out.failure and "not bracketed in [lam_min, lam_max]" in out.failure
+    assert out.cause is Cause.ROOT_OUTSIDE_BOUNDS and "not bracketed" in out.failure
     assert out.n_sim_extra == 2
 
 
-def test_analytic_rejects_a_generator_load():
-    with pytest.raises(le.ParameterError) as exc:
-        le.solve(EQ3.replace(c_e=1.0), "analytic")
-    assert exc.value.key == "c_e" and "c_e = 0" in str(exc.value)
+def test_analytic_with_a_generator_load_is_not_applicable():
+    r = le.solve(EQ3.replace(c_e=1.0), "analytic")
+    assert not r.converged and r.cause is Cause.NOT_APPLICABLE and math.isnan(r.lam)
+    assert "c_e = 0" in r.message and r.n_sim == 0
 
 
 def test_analytic_when_friction_eats_the_drive():
     r = le.solve(EQ3.replace(f_f=1000.0), "analytic")
     assert not r.converged and math.isnan(r.lam)
-    assert "root outside bounds" in r.message
+    assert r.cause is Cause.ROOT_OUTSIDE_BOUNDS
 
 
 @pytest.mark.parametrize("method", ("heuristic", "scipy"))
 def test_flat_branch_everywhere(method):
     p = EQ3.replace(lam_min=LAM_FLAT + 0.1, lam_max=LAM_FLAT + 1.0)
     r = le.solve(p, method, LAM_FLAT + 0.5)
-    assert not r.converged and "flat branch" in r.message
+    assert not r.converged and r.cause is Cause.FLAT_BRANCH
     assert r.iterations <= 2 and _inside(p, r.history)
 
 

@@ -12,16 +12,17 @@ from __future__ import annotations
 import dataclasses
 import importlib
 import math
+import sys
 import time
 
 from ..params import EngineParams, ParameterError, check_positive
-from ..results import SolveResult
+from ..results import Cause, SolveResult
 from ..limits import IntegrationError, check_resolvable
-from ..stroke import SimOptions, simulate
+from ..stroke import SimOptions
 from ..xmax import XmaxEvaluator
 from .base import Outcome, Problem
 
-__all__ = ["METHODS", "solve", "options_of"]
+__all__ = ["METHODS", "solve", "options_of", "default_start", "tol_floor", "check_inputs"]
 
 METHODS = ("heuristic", "newton", "ipopt", "shooting", "collocation", "scipy", "analytic")
 _MODULE = {"scipy": "scipy_baseline"}
@@ -45,8 +46,27 @@ def options_of(method: str) -> type:
     return _module(method).Options
 
 
+#: ``tol`` may not be below this many ulps of the largest position, ``eps
+#: max(|x_s|, x_m)`` (m): a turning point cannot be told from ``x_s`` closer
+#: than a few units in the last place of ``x_s``.
+TOL_FLOOR_ULPS = 4
+
+
+def tol_floor(p: EngineParams) -> float:
+    """The least ``tol`` ``solve`` accepts for ``p``, m: ``TOL_FLOOR_ULPS eps max(|x_s|, x_m)``."""
+    return TOL_FLOOR_ULPS * sys.float_info.epsilon * max(abs(p.x_s), p.x_m)
+
+
+def default_start(p: EngineParams) -> float:
+    """The start when none is given: 1.0 (equal bores), or the nearest of
+    ``lam_min``, ``lam_max`` when 1.0 lies outside them."""
+    return min(max(1.0, p.lam_min), p.lam_max)
+
+
 def check_inputs(p: EngineParams, method: str, lam0, tol, options: dict):
     """Validate ``solve``'s arguments; return the method's ``Options``.
+
+    ``lam0 = None`` is the default start (:func:`default_start`).
 
     Raises
     ------
@@ -54,11 +74,16 @@ def check_inputs(p: EngineParams, method: str, lam0, tol, options: dict):
         Naming the method, ``lam0``, ``tol`` or the option that breaks a rule.
     """
     mod = _module(method)
-    check_positive("lam0", lam0)
+    if lam0 is not None:
+        check_positive("lam0", lam0)
+        if not p.lam_min <= lam0 <= p.lam_max:
+            raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
+                                 f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
     check_positive("tol", tol)
-    if not p.lam_min <= lam0 <= p.lam_max:
-        raise ParameterError("lam0", lam0, f"must satisfy lam_min <= lam0 <= lam_max "
-                             f"(lam_min = {p.lam_min!r}, lam_max = {p.lam_max!r})")
+    if tol < tol_floor(p):
+        raise ParameterError("tol", tol, f"must be >= {TOL_FLOOR_ULPS} eps max(|x_s|, x_m) = "
+                             f"{tol_floor(p):.3g} m (finer than double precision resolves "
+                             "a turning point at x_s)")
     valid = [f.name for f in dataclasses.fields(mod.Options)]
     for key in options:
         if key not in valid:
@@ -67,8 +92,9 @@ def check_inputs(p: EngineParams, method: str, lam0, tol, options: dict):
     return mod.Options(**options)
 
 
-def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float = DEFAULT_TOL,
-          *, sim_options: SimOptions | None = None, **options) -> SolveResult:
+def solve(p: EngineParams, method: str = "newton", lam0: float | None = None,
+          tol: float = DEFAULT_TOL, *, sim_options: SimOptions | None = None,
+          **options) -> SolveResult:
     """Find ``lam`` with ``x_max(lam) = x_s`` by ``method``.
 
     Parameters
@@ -76,10 +102,13 @@ def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float
     p : EngineParams
     method : str
         One of ``METHODS``.
-    lam0 : float
-        Start, dimensionless (ignored by ``analytic``).
+    lam0 : float, optional
+        Start, dimensionless (ignored by ``analytic`` and ``scipy``). Default:
+        1.0, or the nearest of ``lam_min``, ``lam_max`` when 1.0 lies outside
+        them. A given ``lam0`` must lie inside them.
     tol : float
-        Tolerance on ``|x_max - x_s|``, m.
+        Tolerance on ``|x_max - x_s|``, m; at least :func:`tol_floor`
+        (a few ulps of ``x_m``).
     sim_options : SimOptions, optional
         Integrator options of every stroke.
     **options
@@ -89,117 +118,131 @@ def solve(p: EngineParams, method: str = "newton", lam0: float = 1.0, tol: float
     -------
     SolveResult
         ``converged`` is the re-check ``|x_max(lam) - x_s| <= tol`` with
-        ``lam`` inside ``[lam_min, lam_max]``; ``message`` says why not.
-        For a tol near simulate's own accuracy the re-check is repeated at
-        10x tighter integrator tolerances (one more stroke, counted in
-        ``n_sim`` and in ``info["n_check"]``; ``info["x_max_check"]``) and must hold there too.
+        ``lam`` inside ``[lam_min, lam_max]``, by a stroke at the decisive
+        integrator level (for a tol near simulate's own accuracy,
+        ``sim_options``' tolerances / 10; the iterative methods run their last
+        strokes there, see docs/numerics.md, "Tolerance schedule") and with
+        that level's estimated error (``info["integrator_error_estimate"]``)
+        added where it is known. ``cause`` says why it ended; ``message``
+        says it in words, with what to try. ``n_sim`` counts every stroke.
 
     Raises
     ------
     ParameterError
-        On an unknown method or option, a bad ``lam0``/``tol``/option value, or
-        ``x0`` or ``x_s`` too near a head to be simulated
-        (:func:`~linear_engine.stroke.check_resolvable`).
+        On an unknown method or option, a bad ``lam0``/``tol``/option value,
+        or ``x0`` or ``x_s`` too near a head
+        to be simulated (:func:`~linear_engine.limits.check_resolvable`).
     """
     mod, opts = _module(method), check_inputs(p, method, lam0, tol, options)
     check_resolvable(p, target=True)
-    prob = Problem(p, float(lam0), float(tol), XmaxEvaluator(p, sim_options))
+    start = default_start(p) if lam0 is None else float(lam0)
+    prob = Problem(p, start, float(tol), XmaxEvaluator(p, sim_options))
 
     t0 = time.perf_counter()
     try:
         out = mod.run(prob, opts)
     except IntegrationError as exc:
-        # A stroke into the head or a creeping one already says what to try.
-        out = Outcome(exc.lam, 0, failure=str(exc) if exc.x_limit is not None else
-                      f"{exc}; {_TRY_INTEGRATOR}")
+        out = Outcome(exc.lam, 0, failure=str(exc), cause=_cause_of(exc))
     except RuntimeError as exc:      # a CasADi solver that raised
         out = Outcome(math.nan, 0, failure=f"{method} raised: {str(exc).splitlines()[-1]}")
+    except (OverflowError, ZeroDivisionError) as exc:    # an extreme lam the method tried
+        out = Outcome(math.nan, 0, failure=f"{method} met an arithmetic overflow: {exc}")
     return _finish(method, prob, out, t0)
 
 
+def _cause_of(exc: IntegrationError) -> Cause:
+    if exc.x_limit is None:
+        return Cause.INTEGRATOR_FAILURE
+    return Cause.INTO_HEAD if exc.reaches_head else Cause.OVERDAMPED
+
+
 def _finish(method: str, prob: Problem, out: Outcome, t0: float) -> SolveResult:
-    p, ev = prob.p, prob.ev
-    lam, failure = out.lam, out.failure
+    p = prob.p
+    lam, failure, cause = out.lam, out.failure, out.cause
     x_max = t_turn = energy = math.nan
     converged = False
     inside = math.isfinite(lam) and p.lam_min <= lam <= p.lam_max
-    unresolved, checks = None, 0
     info = dict(out.info)
-    if inside:
-        try:
-            s = ev(lam)
-            x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
-            converged = abs(x_max - p.x_s) <= prob.tol
-        except IntegrationError as exc:
-            failure = failure or f"re-check failed: {exc}"
-        if converged:
-            unresolved, checks = _resolves_tol(prob, lam, x_max, info)
-            info["n_check"] = checks
-            converged = unresolved is None
-    elif math.isfinite(lam):
-        failure = failure or f"lam = {lam!r} left [lam_min, lam_max] = [{p.lam_min}, {p.lam_max}]"
-    if converged:
-        message = "converged: |x_max - x_s| <= tol (checked with simulate)"
-        if failure:
-            message += f"; the method itself reported: {failure}"
-    elif unresolved is not None:
-        message = "not converged: " + unresolved
+    n_before = prob.n_sim
+    if cause is Cause.NOT_APPLICABLE:
+        message = f"not applicable: {failure}"
     else:
-        message = _diagnose(prob, failure, x_max)
+        if inside:
+            try:
+                # The decisive level: a stroke the method ended on is reused (cached).
+                s = prob.decisive(lam)
+                x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
+                err = _error_estimate(prob, s, info)
+                converged = abs(x_max - p.x_s) + err <= prob.tol
+                if not converged and abs(x_max - p.x_s) <= prob.tol:
+                    cause, failure = Cause.TOL_NOT_RESOLVABLE, (
+                        f"|x_max - x_s| = {abs(x_max - p.x_s):.2g} m at lam = {lam!r} but "
+                        f"simulate's own error there is ~{err:.2g} m (from the change of x_max "
+                        f"when its tolerances tighten 10x): together more than tol = "
+                        f"{prob.tol:g} m; loosen tol (or tighten sim_options)")
+            except IntegrationError as exc:
+                if failure is None:
+                    cause, failure = _cause_of(exc), f"re-check failed: {exc}"
+        elif math.isfinite(lam):
+            failure = failure or f"lam = {lam!r} left [lam_min, lam_max] = [{p.lam_min}, {p.lam_max}]"
+        if converged:
+            cause = Cause.CONVERGED
+            message = "converged: |x_max - x_s| <= tol (checked with simulate)"
+            if failure:
+                message += f"; the method itself reported: {failure}"
+        elif cause is Cause.TOL_NOT_RESOLVABLE:
+            message = "not converged: " + failure
+        else:
+            cause, message = _diagnose(prob, failure, cause, x_max)
+    # Strokes the re-check added (0 where the method ended on a decisive
+    # stroke; the diagnosis's strokes at the bounds count too).
+    info["n_check"] = prob.n_sim - n_before
     elapsed = time.perf_counter() - t0
     return SolveResult(method=method, lam=float(lam), x_max=float(x_max),
                        residual=float(x_max - p.x_s), converged=converged,
-                       iterations=out.iterations, n_sim=ev.n_sim + out.n_sim_extra + checks,
-                       time_s=elapsed, message=message, history=tuple(out.history),
+                       iterations=out.iterations, n_sim=prob.n_sim + out.n_sim_extra,
+                       time_s=elapsed, message=message, cause=cause, history=tuple(out.history),
                        lam0=prob.lam0, tol=prob.tol, t_turn=float(t_turn),
                        energy_out=float(energy), info=info)
 
 
-#: A tol below this many times simulate's rtol * x_m is checked at tighter
-#: tolerances: simulate's own error in x_max is ~rtol x_m on the presets but
-#: measured up to 100 rtol x_m (1.4e-11 m at rtol 1e-12) with the start near
-#: the left head, where "converged" at tol = 1e-12 m was then not true.
-_VERIFY_BELOW = 1e3
+def _error_estimate(prob: Problem, s, info: dict) -> float:
+    """The decisive level's error in ``s.x_max``, m: the method's own estimate
+    (``info["integrator_error_estimate"]``, :class:`~.base.Schedule`), else
+    the change from a stroke at ``s.lam`` that ``prob.ev`` already integrated
+    (no stroke is added for it), else 0 (the level is trusted,
+    ``TRUSTED_BELOW``, or nothing coarser is known there)."""
+    if prob.decisive is prob.ev:
+        return 0.0
+    if info.get("integrator_error_estimate") is not None:
+        return info["integrator_error_estimate"]
+    coarse = next((r for r in reversed(prob.ev.log) if r.lam == s.lam), None)
+    if coarse is None:
+        return 0.0
+    err = abs(coarse.x_max - s.x_max)
+    info["integrator_error_estimate"] = err
+    return err
 
 
-def _resolves_tol(prob: Problem, lam: float, x_max: float, info: dict
-                  ) -> tuple[str | None, int]:
-    """``(None, strokes)`` if ``|x_max - x_s| <= tol`` also holds at 10x tighter
-    integrator tolerances (one more stroke, without sensitivities), else
-    ``(why not, strokes)``. Skipped for a tol far above simulate's error.
-    """
-    p, opts = prob.p, prob.ev.options
-    if prob.tol >= _VERIFY_BELOW * opts.rtol * p.x_m:
-        return None, 0
-    fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10,
-                               sensitivities=False)
-    try:
-        x_fine = simulate(p, lam, options=fine).x_max
-    except IntegrationError as exc:
-        return (f"|x_max - x_s| <= tol = {prob.tol:g} m could not be confirmed at 10x tighter "
-                f"integrator tolerances ({exc}); loosen tol"), 1
-    info["x_max_check"], info["x_max_check_rtol"] = x_fine, fine.rtol
-    if abs(x_fine - p.x_s) <= prob.tol:
-        return None, 1
-    return (f"at lam = {lam!r} simulate's x_max moves by {abs(x_fine - x_max):.2g} m when its "
-            f"tolerances tighten 10x (rtol {opts.rtol:g} -> {fine.rtol:g}), more than "
-            f"tol = {prob.tol:g} m allows: |x_max - x_s| = {abs(x_fine - p.x_s):.2g} m there; "
-            "loosen tol (or tighten sim_options)"), 1
-
-
-def _diagnose(prob: Problem, failure: str | None, x_max: float) -> str:
-    """Why there is no converged answer, and what to try (may integrate the bounds)."""
+def _diagnose(prob: Problem, failure: str | None, cause: Cause | None,
+              x_max: float) -> tuple[Cause, str]:
+    """The cause of a result that did not converge, and in words what to try
+    (may integrate the bounds)."""
     p = prob.p
     head = "not converged: "
+
+    def with_advice(c: Cause, text: str) -> tuple[Cause, str]:
+        return c, (f"{text}; {_TRY_INTEGRATOR}" if c is Cause.INTEGRATOR_FAILURE else text)
     try:
         # A bound whose stroke reaches the kickback head counts as x_max = x_m,
         # an overdamped one as its rest point (Problem.x_max): that still
         # tells where the root is.
         (lo_x, lo), (hi_x, hi) = prob.x_max(p.lam_min), prob.x_max(p.lam_max)
     except IntegrationError as exc:
-        text = head + (f"{failure}; " if failure else "") + f"integration failed at a bound: {exc}"
-        return text if exc.x_limit is not None or _TRY_INTEGRATOR in text else \
-            f"{text}; {_TRY_INTEGRATOR}"
+        c = cause if cause in (Cause.INTEGRATOR_FAILURE, Cause.INTO_HEAD, Cause.OVERDAMPED) \
+            else _cause_of(exc)
+        return with_advice(c, head + (f"{failure}; " if failure else "")
+                           + f"integration failed at a bound: {exc}")
     own = f" (the method reported: {failure})" if failure else ""
 
     def gives(x, s):
@@ -208,18 +251,22 @@ def _diagnose(prob: Problem, failure: str | None, x_max: float) -> str:
         return "a stroke into the kickback head" if x == p.x_m else \
             f"a stroke that creeps to x = {x:.6g} m without turning"
     if lo is not None and not lo.moves:
-        cause = (f"flat branch: the piston does not move right for any lam in "
-                 f"[{p.lam_min}, {p.lam_max}] (net force at x0 <= 0 even at lam_min); "
-                 "lower lam_min, or raise p_l or q_in")
-    elif lo_x < p.x_s:
-        cause = (f"root outside bounds: even lam_min = {p.lam_min} gives {gives(lo_x, lo)} "
-                 f"< x_s = {p.x_s} m; lower lam_min")
-    elif hi_x > p.x_s:
-        cause = (f"root outside bounds: even lam_max = {p.lam_max} gives {gives(hi_x, hi)} "
-                 f"> x_s = {p.x_s} m; raise lam_max")
-    else:
-        return head + (failure or f"|x_max - x_s| = {abs(x_max - p.x_s):.3g} m > tol = "
-                       f"{prob.tol:g} m") + (
-            "; the root lies inside the bounds: try more iterations (max_iter), "
-            "a start lam0 nearer the root, a looser tol, or method='newton'")
-    return head + cause + own
+        return Cause.FLAT_BRANCH, head + (
+            f"flat branch: the piston does not move right for any lam in "
+            f"[{p.lam_min}, {p.lam_max}] (net force at x0 <= 0 even at lam_min); "
+            "lower lam_min, or raise p_l or q_in") + own
+    if lo_x < p.x_s:
+        return Cause.ROOT_OUTSIDE_BOUNDS, head + (
+            f"root outside bounds: even lam_min = {p.lam_min} gives {gives(lo_x, lo)} "
+            f"< x_s = {p.x_s} m; lower lam_min") + own
+    if hi_x > p.x_s:
+        return Cause.ROOT_OUTSIDE_BOUNDS, head + (
+            f"root outside bounds: even lam_max = {p.lam_max} gives {gives(hi_x, hi)} "
+            f"> x_s = {p.x_s} m; raise lam_max") + own
+    c = cause or Cause.SOLVER_FAILURE
+    text = head + (failure or f"|x_max - x_s| = {abs(x_max - p.x_s):.3g} m > tol = "
+                   f"{prob.tol:g} m")
+    if c is Cause.INTEGRATOR_FAILURE:
+        return with_advice(c, text)
+    return c, text + ("; the root lies inside the bounds: try more iterations (max_iter), "
+                      "a start lam0 nearer the root, a looser tol, or method='newton'")

@@ -2,8 +2,9 @@
 
 ``lam*^2 = (W_left + W_heat - f_f (x_s - x0)) / W_kick(lam = 1)`` over
 ``[x0, x_s]`` (:func:`linear_engine.reference.lam_star`). It holds only for
-``c_e = 0``; ``lam0`` and ``tol`` are not used (``solve`` still re-checks the
-answer by simulation).
+``c_e = 0``: with a load the result is ``Cause.NOT_APPLICABLE`` (not
+converged, like any other failure). ``lam0`` and ``tol`` are not used
+(``solve`` still re-checks the answer by simulation).
 """
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import dataclasses
 import math
 
 from .. import reference
-from ..params import ParameterError
+from ..results import Cause
 from .base import Outcome, Problem, record
 
 
@@ -21,16 +22,13 @@ class Options:
 
 
 def run(prob: Problem, opts: Options) -> Outcome:
-    """``lam*`` from the closed form: one iterate, no iterations.
-
-    Raises
-    ------
-    ParameterError
-        If ``c_e > 0`` (the closed form needs a load-free stroke).
-    """
+    """``lam*`` from the closed form: one iterate, no iterations
+    (``Cause.NOT_APPLICABLE`` if ``c_e > 0``: the closed form needs a load-free stroke)."""
     p = prob.p
     if p.c_e > 0:
-        raise ParameterError("c_e", p.c_e, "the closed form needs c_e = 0; use another method")
+        return Outcome(math.nan, 0, [], cause=Cause.NOT_APPLICABLE,
+                       failure=f"the closed form holds for c_e = 0 only (c_e = {p.c_e!r} N s/m "
+                               "here); use another method, e.g. method='newton'")
     try:
         lam = reference.lam_star(p)
     except ValueError as exc:           # numerator <= 0: friction eats the driving work
@@ -41,4 +39,5 @@ def run(prob: Problem, opts: Options) -> Outcome:
     if not p.lam_min <= lam <= p.lam_max:
         failure = (f"root outside bounds: the closed-form lam* = {lam!r} lies outside "
                    f"[lam_min, lam_max] = [{p.lam_min}, {p.lam_max}]")
-    return Outcome(lam, 0, history, failure=failure, info={"formula": "docs/reference.md"})
+    return Outcome(lam, 0, history, failure=failure, info={"formula": "docs/reference.md"},
+                   cause=failure and Cause.ROOT_OUTSIDE_BOUNDS)

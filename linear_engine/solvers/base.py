@@ -10,9 +10,9 @@ from .. import model
 
 from ..params import EngineParams
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
-from ..results import Iterate
+from ..results import Cause, Iterate
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
-from ..stroke import SimResult
+from ..stroke import SimOptions, SimResult
 from ..xmax import XmaxEvaluator
 
 
@@ -28,19 +28,41 @@ class Problem:
     tol : float
         Tolerance on ``|x_max - x_s|``, m.
     ev : XmaxEvaluator
-        Counted, cached strokes: methods that evaluate ``x_max`` go through it.
+        Counted, cached strokes at the integrator tolerances the user chose:
+        methods that evaluate ``x_max`` go through it.
+    levels : tuple of XmaxEvaluator
+        The integrator levels of :class:`Schedule`, loosest first (``ev``
+        among them, the confirmation level, ``ev``'s tolerances / 10, last).
+        Built from ``ev`` when not given.
     """
 
     p: EngineParams
     lam0: float
     tol: float
     ev: XmaxEvaluator
+    levels: tuple = ()
 
-    def residual(self, lam: float) -> float:
-        """``x_max(lam) - x_s``, m."""
-        return self.ev(lam).x_max - self.p.x_s
+    def __post_init__(self):
+        if not self.levels:
+            object.__setattr__(self, "levels", _levels(self.p, self.ev))
 
-    def x_max(self, lam: float) -> tuple[float, SimResult | None]:
+    @property
+    def n_sim(self) -> int:
+        """Strokes integrated so far at every level."""
+        return sum(ev.n_sim for ev in self.levels)
+
+    @property
+    def decisive(self) -> XmaxEvaluator:
+        """The loosest level whose ``x_max`` may decide ``|x_max - x_s| <= tol``
+        (its error far below tol: ``tol >= TRUSTED_BELOW rtol x_m``), else the
+        confirmation level (the finest)."""
+        for ev in self.levels:
+            if self.tol >= TRUSTED_BELOW * ev.options.rtol * self.p.x_m:
+                return ev
+        return self.levels[-1]
+
+    def x_max(self, lam: float, ev: XmaxEvaluator | None = None
+              ) -> tuple[float, SimResult | None]:
         """``(x_max, stroke)`` at ``lam``; ``(x_limit, None)`` for a stroke without
         a resolvable turning point whose supremum of ``x`` is known.
 
@@ -50,10 +72,10 @@ class Problem:
         close, so the root lies at a larger ``lam``) or when the load
         overdamps the stroke (it creeps to its rest point ``x_limit``). Either
         tells a bracketing method on which side the root lies. Any other
-        failure is raised.
+        failure is raised. ``ev`` is the level to integrate at (default ``ev``).
         """
         try:
-            s = self.ev(lam)
+            s = (ev or self.ev)(lam)
         except IntegrationError as exc:
             if exc.x_limit is not None and \
                     (not exc.reaches_head or self.p.x_s < self.p.x_m * (1.0 - HEAD_GAP)):
@@ -75,6 +97,10 @@ class Outcome:
     failure : str or None
         The method's own reason for stopping short (e.g. ``max_iter``
         reached), or None when it believes it succeeded.
+    cause : Cause or None
+        That reason as data (``Cause.SOLVER_FAILURE`` when a failure gives
+        none); None when it believes it succeeded. ``solve`` may replace it
+        by what its diagnosis finds (a root outside the bounds, ...).
     info : dict
         Method-specific details for ``SolveResult.info``.
     n_sim_extra : int
@@ -87,6 +113,130 @@ class Outcome:
     failure: str | None = None
     info: dict = dataclasses.field(default_factory=dict)
     n_sim_extra: int = 0
+    cause: Cause | None = None
+
+    def __post_init__(self):
+        if self.failure is not None and self.cause is None:
+            self.cause = Cause.SOLVER_FAILURE
+
+
+#: A level's ``x_max`` is trusted to decide ``|x_max - x_s| <= tol`` (or the
+#: side of the root for a residual that large) when ``tol >= TRUSTED_BELOW
+#: rtol x_m``: simulate's error in x_max is ~rtol x_m on the presets but was
+#: measured up to 100 rtol x_m with the start near the left head.
+TRUSTED_BELOW = 1e3
+#: The loose level: the user's tolerances times this (rtol at most LOOSE_RTOL).
+LOOSE_FACTOR, LOOSE_RTOL = 1e3, 1e-9
+#: A stroke whose predicted residual is within this factor of tol may be the
+#: last: it is run at the decisive level, so that no stroke is spent twice.
+FOLD = 1e3
+#: The decisive level's error is estimated only from a coarser stroke within
+#: this many x_m in x_max: farther, the rule carrying x_max across (and the
+#: coarse stroke's derivative error) could exceed the difference sought.
+ESTIMATE_WITHIN = 1e-6
+
+
+def _levels(p: EngineParams, ev: XmaxEvaluator) -> tuple:
+    """``(loose, ev, fine)`` evaluators (``loose`` left out where it would equal ``ev``)."""
+    o = ev.options
+    rt = max(o.rtol, min(LOOSE_FACTOR * o.rtol, LOOSE_RTOL))
+    fine = XmaxEvaluator(p, dataclasses.replace(o, rtol=o.rtol / 10, atol=o.atol / 10))
+    if rt == o.rtol:
+        return ev, fine
+    loose = XmaxEvaluator(p, dataclasses.replace(o, rtol=rt, atol=o.atol * rt / o.rtol))
+    return loose, ev, fine
+
+
+class Schedule:
+    """Integrator tolerances per stroke for an iterative method (docs/numerics.md,
+    "Tolerance schedule").
+
+    Each stroke runs at the loosest level of ``Problem.levels`` trusted for
+    the residual predicted there (``TRUSTED_BELOW``); a stroke predicted
+    within ``FOLD tol`` of the root runs at the decisive level
+    (``Problem.decisive``), so that the stroke that converges is its own
+    confirmation. Convergence is declared only on a decisive stroke, with
+    ``|x_max - x_s| + err <= tol``, where ``err`` estimates that level's own
+    error from the change against the last coarser stroke (:meth:`_estimate`).
+    An iterate that misses is just not converged yet: the method goes on at
+    the decisive level.
+    """
+
+    def __init__(self, prob: Problem):
+        self.prob = prob
+        self.decisive = prob.decisive
+        self.err: float | None = None          # the decisive level's error estimate, m
+        self._coarse: SimResult | None = None   # the last stroke below the decisive level
+        self._coarse_ev: XmaxEvaluator | None = None
+        self.n_again = 0                        # strokes repeated at the decisive level
+
+    def level(self, predicted: float) -> XmaxEvaluator:
+        """The level for a stroke whose residual is predicted to be ``predicted`` m."""
+        prob = self.prob
+        if predicted <= FOLD * prob.tol:
+            return self.decisive
+        for ev in prob.levels:
+            if ev is self.decisive or predicted >= TRUSTED_BELOW * ev.options.rtol * prob.p.x_m:
+                return ev
+        return self.decisive
+
+    def x_max(self, lam: float, predicted: float = math.inf, sure: bool = False
+              ) -> tuple[float, SimResult | None, XmaxEvaluator]:
+        """``Problem.x_max`` at the level for ``predicted``, and that level.
+
+        With ``sure``, a residual below the error of its level (see
+        :meth:`trusted`: the prediction missed) is integrated again at the
+        decisive level, so that the caller may act on its sign.
+        """
+        ev = self.level(predicted)
+        x, s = self.prob.x_max(lam, ev)
+        if sure and not self.trusted(x - self.prob.p.x_s, ev):
+            self.n_again += 1
+            return self.x_max(lam, 0.0)
+        if s is not None and s.moves and math.isfinite(s.dx_max_dlam):
+            if ev is self.decisive:
+                self._estimate(s)
+            else:
+                self._coarse, self._coarse_ev = s, ev
+        return x, s, ev
+
+    def _estimate(self, s: SimResult) -> None:
+        """``err`` from the last coarser stroke ``c``: ``x_max`` there carried to
+        ``s.lam`` by the trapezoid rule on both derivatives (error O(dlam^3))
+        differs from ``s.x_max`` by the two levels' errors, the coarser one's
+        ~rtol_c / rtol_s times larger; ``err = |diff| min(1, 10 rtol_s / rtol_c)``.
+        Only from a stroke within ``ESTIMATE_WITHIN x_m`` in ``x_max``.
+        """
+        c = self._coarse
+        if c is None or abs(s.x_max - c.x_max) > ESTIMATE_WITHIN * self.prob.p.x_m:
+            return          # none, or too far for the rule's error (and the derivatives')
+        carried = c.x_max + 0.5 * (c.dx_max_dlam + s.dx_max_dlam) * (s.lam - c.lam)
+        ratio = self.decisive.options.rtol / self._coarse_ev.options.rtol
+        self.err = abs(s.x_max - carried) * min(1.0, 10.0 * ratio)
+        self._coarse = None
+
+    def converged(self, r: float, ev: XmaxEvaluator) -> bool:
+        """``|r| + err <= tol`` on a decisive stroke."""
+        return ev is self.decisive and abs(r) + (self.err or 0.0) <= self.prob.tol
+
+    def trusted(self, r: float, ev: XmaxEvaluator) -> bool:
+        """Whether the sign of ``r`` from a stroke at ``ev`` is beyond that level's error."""
+        return ev is self.decisive or abs(r) >= TRUSTED_BELOW * ev.options.rtol * self.prob.p.x_m
+
+    def unresolvable(self) -> str | None:
+        """Why tol cannot be resolved (a TOL_NOT_RESOLVABLE failure) once ``err >= tol``."""
+        if self.err is None or self.err < self.prob.tol:
+            return None
+        o = self.decisive.options
+        return (f"simulate's own error in x_max at rtol {o.rtol:g} is ~{self.err:.2g} m "
+                f"(from the change against a coarser stroke), not below tol = "
+                f"{self.prob.tol:g} m: loosen tol (or tighten sim_options)")
+
+    def info(self) -> dict:
+        """What the schedule did, for ``SolveResult.info``."""
+        return {"decisive_rtol": self.decisive.options.rtol, "integrator_error_estimate":
+                self.err, "strokes_per_level": [ev.n_sim for ev in self.prob.levels],
+                "n_again": self.n_again}
 
 
 def history_since(ev: XmaxEvaluator, start: int) -> list:

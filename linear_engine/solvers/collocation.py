@@ -66,6 +66,7 @@ import numpy as np
 from .. import model
 from ..params import EngineParams, ParameterError
 from ..limits import IntegrationError
+from ..results import Cause
 from .base import Outcome, Problem, check_int, record
 
 __all__ = ["Options", "run"]
@@ -389,4 +390,6 @@ def run(prob: Problem, opts: Options) -> Outcome:
             failures.append(f"the refined solve (n_mesh = {2 * opts.n_mesh}) returned "
                             f"{info['refined_ipopt_status']}: no discretization error estimate")
     return Outcome(lam, info["ipopt_iter_count"], history,
-                   failure="; ".join(failures) or None, info=info)
+                   failure="; ".join(failures) or None, info=info,
+                   cause=Cause.MAX_ITERATIONS if not ok and status == "Maximum_Iterations_Exceeded"
+                   else Cause.DISCRETIZATION if ok and failures else None)

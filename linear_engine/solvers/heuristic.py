@@ -17,8 +17,9 @@ The paper gives no initial step, no stopping rule and nothing that keeps
 ``lam`` inside its own bounds (Eq. 4). What is added here, and only this:
 
 * ``s_0`` (option ``s0``, default 0.5, see :class:`Options`);
-* stop when ``|x_max(lam_j) - x_s| <= tol`` (``tol`` of ``solve``), or after
-  ``max_iter`` steps (a failure);
+* stop when ``|x_max(lam_j) - x_s| <= tol`` (``tol`` of ``solve``), decided
+  at the integrator tolerances of :class:`~.base.Schedule` (which also picks
+  looser ones for the early steps), or after ``max_iter`` steps (a failure);
 * the bounds of Eq. 4: a step that would leave ``[lam_min, lam_max]`` is
   clipped to the bound, and the clipped length is the step ``s_j`` that
   Eq. 7 scales (so Eq. 7 stays the secant through the points actually
@@ -37,7 +38,9 @@ from __future__ import annotations
 
 import dataclasses
 
-from .base import Outcome, Problem, check_positive, check_int, record
+
+from ..results import Cause
+from .base import Outcome, Problem, Schedule, check_positive, check_int, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -78,43 +81,53 @@ def run(prob: Problem, opts: Options) -> Outcome:
     x_s = p.x_s
     lam, step = prob.lam0, float(opts.s0)
     history: list = []
+    sched = Schedule(prob)
+
+    def done(it, **kw):
+        return Outcome(lam, it, history, info={"s0": opts.s0, "step": step, **sched.info()}, **kw)
     if not lo <= lam <= hi:
         # Eq. 4 holds for every iterate, the start included.
-        return Outcome(lam, 0, history,
-                       failure=f"lam0 = {lam!r} lies outside [lam_min, lam_max] = [{lo}, {hi}]")
+        return done(0, failure=f"lam0 = {lam!r} lies outside [lam_min, lam_max] = [{lo}, {hi}]")
     # A stroke into the kickback head has x_max = x_m to within HEAD_GAP x_m,
     # an overdamped one creeps to its rest point (Problem.x_max): Eqs. 6-8
     # go on with that value.
-    x = prob.x_max(lam)[0]
+    x, _, ev = sched.x_max(lam, sure=True)
     record(history, lam, x)
+    r_prev = None
     for it in range(opts.max_iter + 1):
         r = x - x_s
-        if abs(r) <= prob.tol:
-            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step})
+        if sched.converged(r, ev):
+            return done(it)
+        why = sched.unresolvable()
+        if why:
+            return done(it, failure=why, cause=Cause.TOL_NOT_RESOLVABLE)
         if it == opts.max_iter:
             break
         direction = 1.0 if x_s <= x else -1.0
         if (direction > 0 and lam >= hi) or (direction < 0 and lam <= lo):
             bound, name = (hi, "lam_max") if direction > 0 else (lo, "lam_min")
-            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step},
-                           failure=f"root outside bounds: at {name} = {bound} x_max = {x:.6g} m "
-                                   f"{'>' if direction > 0 else '<'} x_s = {x_s} m and the "
-                                   f"search direction points out of [lam_min, lam_max]")
+            return done(it, cause=Cause.ROOT_OUTSIDE_BOUNDS,
+                        failure=f"root outside bounds: at {name} = {bound} x_max = {x:.6g} m "
+                                f"{'>' if direction > 0 else '<'} x_s = {x_s} m and the "
+                                f"search direction points out of [lam_min, lam_max]")
         new = lam + direction * step                           # Eq. 6
         if new > hi or new < lo:                                # Eq. 4: clip to the bound
             new = hi if new > hi else lo
             step = abs(new - lam)
         if new == lam:
-            return Outcome(lam, it, history, info={"s0": opts.s0, "step": step},
-                           failure=f"step s = {step:.3g} lost in round-off at lam = {lam!r} with "
-                                   f"|x_max - x_s| = {abs(r):.3g} m > tol = {prob.tol:g} m; "
-                                   "x_max cannot resolve so tight a tol")
-        x_new = prob.x_max(new)[0]
+            return done(it, failure=f"step s = {step:.3g} lost in round-off at lam = {lam!r} with "
+                                    f"|x_max - x_s| = {abs(r):.3g} m > tol = {prob.tol:g} m; "
+                                    "x_max cannot resolve so tight a tol",
+                        cause=Cause.TOL_NOT_RESOLVABLE)
+        # The residual expected at the new point: this one's times the last
+        # ratio. Eqs. 6-8 act on the sign of every residual: each must be sure.
+        x_new, _, ev = sched.x_max(new, abs(r) * min(1.0, abs(r) / r_prev) if r_prev else abs(r),
+                                   sure=True)
         record(history, new, x_new)
         if (x_s - x) * (x_s - x_new) < 0:                       # Eq. 7
             step = step * abs(x_s - x_new) / abs(x - x_new)
         # else Eq. 8: the step is kept
-        lam, x = new, x_new
-    return Outcome(lam, opts.max_iter, history, info={"s0": opts.s0, "step": step},
-                   failure=f"max_iter = {opts.max_iter} reached with "
-                           f"|x_max - x_s| = {abs(x - x_s):.3g} m")
+        lam, x, r_prev = new, x_new, abs(r)
+    return done(opts.max_iter, cause=Cause.MAX_ITERATIONS,
+                failure=f"max_iter = {opts.max_iter} reached with "
+                        f"|x_max - x_s| = {abs(x - x_s):.3g} m")

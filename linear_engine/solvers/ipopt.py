@@ -40,6 +40,7 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
+from ..results import Cause
 from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start,
                    history_since)
 
@@ -106,5 +107,6 @@ def run(prob: Problem, opts: Options) -> Outcome:
     if len(ev.errors) > n_err:
         failure = (failure or "IPOPT met a failed stroke") + f"; first stroke error: {ev.errors[n_err]}"
     return Outcome(lam_out, iters, history, failure=failure,
+                   cause=Cause.MAX_ITERATIONS if status == "Maximum_Iterations_Exceeded" else None,
                    info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start})
 

@@ -20,8 +20,9 @@ import casadi as ca
 
 
 from ..params import ParameterError
+from ..results import Cause
 from ..xmax import xmax_function
-from .base import (Outcome, Problem, check_int, flat_branch_start, flat_edge,
+from .base import (Outcome, Problem, Schedule, check_int, flat_branch_start, flat_edge,
                    history_since, record)
 
 
@@ -57,16 +58,24 @@ def run(prob: Problem, opts: Options) -> Outcome:
     p = prob.p
     lo, hi = p.lam_min, p.lam_max
     lam, history, exits = prob.lam0, [], {}
+    sched, predicted, prev = Schedule(prob), math.inf, None
     for it in range(opts.max_iter + 1):
-        x_max, s = prob.x_max(lam)          # s is None: into the head, or creeping (Problem.x_max)
+        # s is None: into the head, or creeping (Problem.x_max)
+        x_max, s, ev = sched.x_max(lam, predicted)
         record(history, lam, x_max)
         r = x_max - p.x_s
-        if abs(r) <= prob.tol:
-            return Outcome(lam, it, history)
+        if sched.converged(r, ev):
+            return Outcome(lam, it, history, info=sched.info())
+        why = sched.unresolvable()
+        if why:
+            return Outcome(lam, it, history, failure=why, cause=Cause.TOL_NOT_RESOLVABLE,
+                           info=sched.info())
         if it == opts.max_iter:
             break
-        # x_max falls with lam: r > 0 puts the root above lam.
-        lo, hi = (lam, hi) if r > 0 else (lo, lam)
+        # x_max falls with lam: r > 0 puts the root above lam (if r exceeds
+        # the error of its level; else the step is taken without narrowing).
+        if sched.trusted(r, ev):
+            lo, hi = (lam, hi) if r > 0 else (lo, lam)
         if s is None:
             new = None                      # no derivative there: bisect
         elif s.moves:
@@ -84,12 +93,30 @@ def run(prob: Problem, opts: Options) -> Outcome:
             exits[bound] = exits.get(bound, 0) + (s is not None and s.moves)
             new = bound if exits[bound] >= 2 and bound in (lo, hi) and \
                 not any(h.lam == bound for h in history) else 0.5 * (lo + hi)
-        if hi <= lo or new == lam:          # the bracket collapsed onto a bound
-            return Outcome(lam, it + 1, history,
+            predicted = math.inf
+        else:
+            predicted = _predicted(prev, s, new, ev, p.x_m)
+        if s is not None and s.moves:
+            prev = s
+        if hi <= lo or (new == lam and ev is sched.decisive):   # collapsed onto a bound
+            return Outcome(lam, it + 1, history, info=sched.info(),
                            failure=f"the bracket collapsed at lam = {lam!r} before |x_max - x_s| <= tol")
         lam = new
-    return Outcome(lam, opts.max_iter, history,
+    return Outcome(lam, opts.max_iter, history, cause=Cause.MAX_ITERATIONS, info=sched.info(),
                    failure=f"max_iter = {opts.max_iter} reached with |x_max - x_s| = {abs(r):.3g} m")
+
+
+def _predicted(prev, s, new: float, ev, x_m: float) -> float:
+    """The residual expected at ``new`` after a Newton step from stroke ``s``, m.
+
+    ``|x''| dlam^2 / 2`` with ``x''`` from the derivatives of the last two
+    strokes, plus the error of the level ``s`` ran at (it moves the step);
+    ``inf`` (no prediction) without a previous stroke.
+    """
+    if prev is None or s is None or not s.moves or prev.lam == s.lam:
+        return math.inf
+    curvature = (s.dx_max_dlam - prev.dx_max_dlam) / (s.lam - prev.lam)
+    return 0.5 * abs(curvature) * (new - s.lam) ** 2 + 10.0 * ev.options.rtol * x_m
 
 
 def _step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:

@@ -27,6 +27,7 @@ from scipy.optimize import brentq
 from .. import reference
 from ..params import EngineParams, ParameterError
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
+from ..results import Cause
 from .base import Outcome, Problem, check_positive, check_int, record
 
 __all__ = ["Options", "run", "x_max_scipy"]
@@ -222,7 +223,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
     if (r_lo > 0) == (r_hi > 0):
         side = "beyond lam_max" if r_lo > 0 else "below lam_min"
         return Outcome(math.nan, 0, history, info=info, n_sim_extra=calls[0],
-                       failure=f"root not bracketed in [lam_min, lam_max] = [{lo}, {hi}]: "
+                       cause=Cause.ROOT_OUTSIDE_BOUNDS, failure=f"root not bracketed in [lam_min, lam_max] = [{lo}, {hi}]: "
                                f"x_max - x_s = {r_lo:.3g} m at lam_min and {r_hi:.3g} m at "
                                f"lam_max have the same sign (the root lies {side})")
     # brentq evaluates the bounds again; the cache of recorded values avoids a second integration.
@@ -235,4 +236,4 @@ def run(prob: Problem, opts: Options) -> Outcome:
     failure = None if res.converged else \
         f"brentq: {res.flag} after max_iter = {opts.max_iter} iterations"
     return Outcome(float(root), int(res.iterations), history, failure=failure, info=info,
-                   n_sim_extra=calls[0])
+                   n_sim_extra=calls[0], cause=failure and Cause.MAX_ITERATIONS)

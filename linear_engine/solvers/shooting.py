@@ -37,6 +37,7 @@ import numpy as np
 from .. import model
 from ..params import ParameterError
 from ..stroke import SimOptions
+from ..results import Cause
 from .base import Outcome, Problem, check_int, flat_branch_start, record
 
 #: Relative agreement required between the shooting ``T`` and simulate's
@@ -234,4 +235,6 @@ def run(prob: Problem, opts: Options) -> Outcome:
                        "shooting converged to a stroke time that is not the first turning point")
             failure += (f" (T = {T:.6g} s, first turn at {s.t_turn:.6g} s); "
                         "try lam0 nearer the root")
-    return Outcome(lam, iters, sh.history, failure=failure, info=info, n_sim_extra=sh.n_int)
+    return Outcome(lam, iters, sh.history, failure=failure, info=info, n_sim_extra=sh.n_int,
+                   cause=Cause.MAX_ITERATIONS if failure and status == "max_iteration_reached"
+                   and not sh.errors else None)
