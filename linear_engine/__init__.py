@@ -10,7 +10,7 @@ The public API lives here::
 """
 from . import reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import Iterate, SolveResult
+from .results import Cause, Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
@@ -20,6 +20,6 @@ from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array"]
 __version__ = "0.1.0"

@@ -231,9 +231,9 @@ def test_an_os_error_while_writing_is_one_line_exit_1(capsys, monkeypatch, tmp_p
 
 
 def test_sim_options_reach_the_integrator(capsys):
-    assert cli.main(["solve", "--sim", "max_num_steps=3"]) == 1
-    out = capsys.readouterr().out
-    assert "CV_TOO_MUCH_WORK" in out and "--sim" in out
+    assert cli.main(["solve", "--sim", "max_num_steps=3", "--json"]) == 1
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["cause"] == "integrator_failure" and "--sim" in doc["message"]
     assert cli.main(["simulate", "--lam", "1.04", "--sim", "method=bdf", "--json"]) == 0
     bdf = json.loads(capsys.readouterr().out)["x_max"]
     assert bdf == pytest.approx(simulate(EQ3, 1.04).x_max, abs=1e-11)

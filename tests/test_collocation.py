@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.solvers.collocation import Options
 
@@ -106,7 +107,7 @@ def test_discretization_error_estimate_within_factor_10(p, n_mesh):
 
 def test_coarse_mesh_says_to_refine():
     r = le.solve(X0_0, "collocation", 1.0, tol=1e-6, n_mesh=3, degree=2)
-    assert not r.converged
+    assert not r.converged and r.cause is Cause.DISCRETIZATION
     assert "raise n_mesh or degree" in r.message
     assert r.info["x_max_error_estimate"] > 1e-6
 
@@ -130,8 +131,8 @@ def test_generator_load_matches_newton():
                                             (EQ3.replace(lam_min=1.1), 2.0, "lower lam_min")])
 def test_root_outside_bounds_is_not_converged(p, lam0, bound):
     r = le.solve(p, "collocation", lam0, tol=1e-6)
-    assert not r.converged
-    assert "root outside bounds" in r.message and bound in r.message
+    assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS
+    assert bound in r.message
     assert p.lam_min <= r.lam <= p.lam_max
 
 

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.limits import HEAD_GAP, IntegrationError
 from linear_engine.solvers.base import flat_edge
@@ -114,7 +115,8 @@ def test_root_behind_the_head_region_is_reported():
     p = EQ3.replace(n=1.01, lam_min=0.2, lam_max=0.3)
     for m in le.METHODS:
         r = le.solve(p, m, lam0=0.25)
-        assert not r.converged
+        # (every bound's stroke reaches the head: x_max = x_m > x_s at lam_max too)
+        assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS, (m, r.message)
         assert "kickback head" in r.message and "raise lam" in r.message, (m, r.message)
 
 
@@ -271,11 +273,12 @@ def test_solvers_across_the_overdamped_region():
     # lies below lam_min: every method says so instead of failing on a creeping stroke.
     p = EQ3.replace(c_e=700.0)
     for m in le.METHODS:
-        if m == "analytic":
-            continue
         r = le.solve(p, m, lam0=1.0)
-        assert not r.converged
-        assert "root outside bounds" in r.message and "lower lam_min" in r.message, (m, r.message)
+        if m == "analytic":             # no closed form with a load: said so, not raised
+            assert r.cause is Cause.NOT_APPLICABLE
+            continue
+        assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS, (m, r.message)
+        assert "lower lam_min" in r.message, (m, r.message)
     # With a lighter load the root (0.254) is inside and found, from both ends.
     p = EQ3.replace(c_e=400.0)
     for m in ("heuristic", "newton", "ipopt", "scipy"):

@@ -19,7 +19,9 @@ from scipy.integrate import quad, solve_ivp
 from scipy.optimize import brentq
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import cli
+from linear_engine.comparison import compare
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")
 BDC = le.EngineParams.from_preset("paper-bdc")
@@ -140,24 +142,28 @@ def test_friction_alone_has_no_energy_out():
     assert r.lam == pytest.approx(ref_lam(p), abs=1e-9)
 
 
-# -- analytic refuses a load ---------------------------------------------------------------
-def test_analytic_refuses_load():
-    with pytest.raises(le.ParameterError) as e:
-        le.solve(CASES["c_e=40"], "analytic")
-    assert e.value.key == "c_e" and e.value.value == 40.0
-    assert "c_e = 0" in e.value.rule and "another method" in e.value.rule
+# -- analytic does not apply with a load -------------------------------------------------------
+def test_analytic_with_load_is_not_applicable():
+    # A result like every other failure (it used to raise ParameterError).
+    r = le.solve(CASES["c_e=40"], "analytic")
+    assert not r.converged and r.cause is Cause.NOT_APPLICABLE and math.isnan(r.lam)
+    assert "c_e = 0" in r.message and "another method" in r.message
+    # compare needs no special case: analytic is in its table, not applicable.
+    c = compare(CASES["c_e=40"], methods=("newton", "analytic"))
+    assert [r.cause for r in c.results] == [Cause.CONVERGED, Cause.NOT_APPLICABLE]
+    assert c.all_converged        # every method that applies converged
     # Friction alone is fine for the closed form.
     r = le.solve(EQ3.replace(f_f=100.0), "analytic")
     assert r.converged and r.lam == pytest.approx(0.98573580422, abs=1e-10)
 
 
-def test_cli_analytic_with_load_one_line(capsys):
-    code = cli.main(["solve", "--method", "analytic", "--set", "c_e=40"])
+def test_cli_analytic_with_load_exits_1_with_its_cause(capsys):
+    code = cli.main(["solve", "--method", "analytic", "--set", "c_e=40", "--json"])
     out, err = capsys.readouterr()
-    assert code == 2 and out == ""
-    lines = err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("linear-engine: error: ")
-    assert "c_e = 40.0" in lines[0] and "closed form needs c_e = 0" in lines[0]
+    assert code == 1 and err == ""
+    doc = json.loads(out)
+    assert doc["cause"] == "not_applicable" and doc["converged"] is False
+    assert "c_e = 40.0" in doc["message"] and "c_e = 0" in doc["message"]
 
 
 # -- the command line reports the generator's output ---------------------------------------------

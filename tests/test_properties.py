@@ -23,6 +23,7 @@ from hypothesis import strategies as st
 from scipy.interpolate import CubicSpline
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.limits import HEAD_GAP, IntegrationError
 
@@ -206,7 +207,8 @@ def _check_solve(p, method, lam0, tol):
     r = le.solve(p, method, lam0=lam0, tol=tol)
     lam_star = reference.lam_star(p)
     if not r.converged:
-        # Never silent: the message says why and what to try.
+        # Never silent: a cause, and the message says why and what to try.
+        assert r.cause is not Cause.CONVERGED and r.cause in set(Cause)
         assert r.message.startswith("not converged: ") and len(r.message) > 30, r.message
         return r
     # Converged means right: the closed form at the returned lam meets tol,

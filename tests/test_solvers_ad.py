@@ -3,6 +3,7 @@ against the closed-form root, against each other, and on their failure causes.""
 import pytest
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.solvers import shooting
 
@@ -74,7 +75,7 @@ def test_ipopt_reports_its_iterations_and_strokes():
 
 def test_ipopt_max_iter_1_fails_with_a_message():
     r = le.solve(EQ3, "ipopt", 2.0, max_iter=1)
-    assert not r.converged
+    assert not r.converged and r.cause is Cause.MAX_ITERATIONS
     assert "IPOPT returned Maximum_Iterations_Exceeded" in r.message
     assert "try more iterations (max_iter)" in r.message
     assert r.info["ipopt_status"] == "Maximum_Iterations_Exceeded"
@@ -82,7 +83,7 @@ def test_ipopt_max_iter_1_fails_with_a_message():
 
 def test_ipopt_names_a_failed_stroke():
     r = le.solve(EQ3, "ipopt", 1.0, sim_options=le.SimOptions(max_num_steps=30))
-    assert not r.converged
+    assert not r.converged and r.cause is Cause.INTEGRATOR_FAILURE
     assert "first stroke error" in r.message and "CV_TOO_MUCH_WORK" in r.message
 
 
@@ -91,8 +92,8 @@ def test_ipopt_names_a_failed_stroke():
 def test_root_outside_bounds(mname, lam0):
     method, kw = METHODS.get(mname, ("shooting", {"plugin": "kinsol"}))
     r = le.solve(EQ3.replace(lam_max=1.0), method, lam0, **kw)
-    assert not r.converged
-    assert "root outside bounds" in r.message and "raise lam_max" in r.message
+    assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS
+    assert "raise lam_max" in r.message
 
 
 def test_shooting_counts_and_time():
@@ -128,7 +129,7 @@ def test_shooting_detects_a_later_turning_point(monkeypatch):
     orig = shooting._t_guess
     monkeypatch.setattr(shooting, "_t_guess", lambda prob, lam: 3.0 * orig(prob, lam))
     r = le.solve(EQ3.replace(c_e=5.0), "shooting", 1.0)
-    assert not r.converged
+    assert not r.converged and r.cause is Cause.SOLVER_FAILURE
     assert "shooting converged to a later turning point" in r.message
     assert "try lam0 nearer the root" in r.message
     assert r.info["T"] > 2.5 * r.t_turn

@@ -110,12 +110,18 @@ def _predicted(prev, s, new: float, ev, x_m: float) -> float:
     """The residual expected at ``new`` after a Newton step from stroke ``s``, m.
 
     ``|x''| dlam^2 / 2`` with ``x''`` from the derivatives of the last two
-    strokes, plus the error of the level ``s`` ran at (it moves the step);
-    ``inf`` (no prediction) without a previous stroke.
+    strokes, plus 10x the nominal error of the level ``s`` ran at (it moves
+    the step). Without a previous stroke ``x''`` is taken as ``10 |x'| / lam``
+    (a curvature on the scale of lam itself, with a margin of 10): a step
+    from a far start then stays at the loose level, one from a warm start
+    goes to the decisive level at once.
     """
-    if prev is None or s is None or not s.moves or prev.lam == s.lam:
+    if s is None or not s.moves:
         return math.inf
-    curvature = (s.dx_max_dlam - prev.dx_max_dlam) / (s.lam - prev.lam)
+    if prev is None or prev.lam == s.lam:
+        curvature = 10.0 * abs(s.dx_max_dlam) / s.lam
+    else:
+        curvature = (s.dx_max_dlam - prev.dx_max_dlam) / (s.lam - prev.lam)
     return 0.5 * abs(curvature) * (new - s.lam) ** 2 + 10.0 * ev.options.rtol * x_m
 
 
