@@ -186,3 +186,25 @@ def test_cli_solve_prints_output_lines(capsys, c_e):
     assert code == 0
     assert doc["energy_out"] == r.energy_out and doc["t_turn"] == r.t_turn
     assert doc["power"] == r.power and doc["frequency"] == r.frequency
+
+
+# -- issue 11, item 1: a close iterate is not a failure ------------------------------------------
+#: A sweep point (paper-eq3 with a load) where Newton and the heuristic stopped just
+#: under tol and the confirmation stroke at 10x tighter tolerances then failed.
+SWEEP_POINT = EQ3.replace(c_e=40.0, q_in=26.842105263157894, x_m=0.027555555555555555)
+
+
+@pytest.mark.parametrize("method", ["newton", "heuristic"])
+def test_sweep_point_that_failed_its_confirmation_converges(method):
+    r = le.solve(SWEEP_POINT, method, lam0=1.0129249945906817)
+    assert r.converged and r.cause is Cause.CONVERGED, r.message
+    # Right by the independent reference: DOP853 with a v = 0 event.
+    assert abs(ref_stroke(SWEEP_POINT, r.lam)[0] - SWEEP_POINT.x_s) <= 1e-11
+    assert r.n_sim == sum(r.info["strokes_per_level"]) and r.info["n_check"] == 0
+
+
+def test_sweep_point_cli_exit_0(capsys):
+    argv = ["solve", "--set", "c_e=40", "--set", "q_in=26.842105263157894",
+            "--set", "x_m=0.027555555555555555", "--lam0", "1.0129249945906817", "--json"]
+    assert cli.main(argv) == 0
+    assert json.loads(capsys.readouterr().out)["cause"] == "converged"

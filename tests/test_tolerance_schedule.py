@@ -1,0 +1,121 @@
+"""The tolerance schedule of the iterative methods (solvers.base.Schedule):
+loose strokes far from the root, the last at the decisive level, no stroke
+spent twice, and no verdict decided by integrator error.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import pytest
+
+import linear_engine as le
+from linear_engine import cli, reference
+from linear_engine.results import Cause
+from linear_engine.solvers.base import Problem, Schedule
+from linear_engine.xmax import XmaxEvaluator
+
+EQ3 = le.EngineParams.from_preset("paper-eq3")
+BDC = le.EngineParams.from_preset("paper-bdc")
+ASYM = EQ3.replace(x0=-0.01, p_l_at=-0.01, p_r_at=0.005)
+PRESETS = {"paper-eq3": EQ3, "paper-bdc": BDC, "asymmetric": ASYM}
+
+
+# -- issue 11, item 1: the start that failed its confirmation ---------------------------------------
+@pytest.mark.parametrize("method", ["newton", "heuristic"])
+def test_start_whose_last_iterate_failed_confirmation_converges(method):
+    r = le.solve(EQ3, method, lam0=3.0709128)
+    assert r.converged and r.cause is Cause.CONVERGED, r.message
+    assert abs(r.lam - reference.lam_star(EQ3)) <= 1e-10
+    assert abs(reference.x_max(EQ3, r.lam) - EQ3.x_s) <= 1e-12 + 1e-13
+
+
+def test_start_whose_last_iterate_failed_confirmation_cli_exit_0(capsys):
+    assert cli.main(["solve", "--lam0", "3.0709128", "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["converged"] and doc["cause"] == "converged"
+
+
+# -- a solve that spends no stroke twice ----------------------------------------------------------
+@pytest.mark.parametrize("name", PRESETS)
+@pytest.mark.parametrize("lam0", [1.0, 2.0])
+def test_newton_spends_no_stroke_twice(name, lam0):
+    p = PRESETS[name]
+    r = le.solve(p, "newton", lam0=lam0)
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-10
+    levels = r.info["strokes_per_level"]
+    # Every stroke is one iterate at a new lam; the answer is the last one (no
+    # confirmation stroke after it), which ran at the decisive level.
+    assert r.n_sim == len(r.history) == len({h.lam for h in r.history}) == sum(levels)
+    assert r.info["n_check"] == 0 and r.history[-1].lam == r.lam
+    assert levels[-1] >= 1 and r.info["decisive_rtol"] == le.SimOptions().rtol / 10
+    # The early iterates, far from the root, ran at the loose level.
+    assert levels[0] >= 1
+    # Fewer strokes than iterating at the user's level and confirming after.
+    assert r.n_sim <= {"paper-eq3": 5, "paper-bdc": 6, "asymmetric": 6}[name]
+
+
+@pytest.mark.parametrize("name", PRESETS)
+def test_heuristic_counts_its_strokes(name):
+    p = PRESETS[name]
+    r = le.solve(p, "heuristic", lam0=1.0)
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-10
+    assert r.n_sim == sum(r.info["strokes_per_level"]) == len(r.history) + r.info["n_again"]
+
+
+def test_a_tol_the_user_level_resolves_needs_no_tighter_stroke():
+    r = le.solve(EQ3, "newton", tol=1e-9)
+    assert r.converged and r.info["decisive_rtol"] == le.SimOptions().rtol
+    assert r.info["strokes_per_level"][-1] == 0      # no stroke at rtol / 10
+
+
+# -- integrator error never decides ----------------------------------------------------------------
+def _problem(p, tol=1e-12):
+    return Problem(p, 1.0, tol, XmaxEvaluator(p))
+
+
+def test_within_tol_at_a_coarse_level_is_not_converged():
+    prob = _problem(EQ3)
+    sched = Schedule(prob)
+    lam = reference.lam_star(EQ3)
+    loose, base, fine = prob.levels
+    assert sched.decisive is fine
+    x, s, ev = sched.x_max(lam, predicted=1.0)          # far: the loose level
+    assert ev is loose
+    # Whatever its value, a loose stroke decides neither convergence nor a sign
+    # below its own error.
+    assert not sched.converged(0.0, loose) and not sched.converged(0.0, base)
+    assert not sched.trusted(1e-10, loose) and sched.trusted(1e-10, fine)
+    # Close to the root the stroke runs at the decisive level.
+    assert sched.level(1e-10) is fine
+
+
+def test_error_estimate_from_the_change_against_a_coarser_stroke():
+    prob = _problem(EQ3)
+    sched = Schedule(prob)
+    lam = reference.lam_star(EQ3)
+    sched.x_max(lam + 1e-9, predicted=1e-6)             # the user's level
+    sched.x_max(lam, predicted=0.0)                     # decisive
+    true_fine = abs(prob.levels[-1](lam).x_max - reference.x_max(EQ3, lam))
+    # The estimate bounds the decisive level's true error (closed form) and is
+    # far below tol here.
+    assert sched.err is not None and true_fine <= sched.err + 1e-14 and sched.err < 1e-13
+
+
+@pytest.mark.parametrize("rtol", [1e-12, 1e-10])
+def test_tol_the_integrator_cannot_resolve_is_an_honest_failure(rtol):
+    # 1e-15 m is above the floor (4 eps x_m) but below the decisive level's
+    # error (rtol / 10): said so, after a few strokes, and the closed form
+    # confirms that the integrator's error at that lam exceeds tol.
+    opts = le.SimOptions(rtol=rtol, atol=rtol / 100)
+    r = le.solve(EQ3, "newton", tol=1e-15, sim_options=opts)
+    assert r.info["decisive_rtol"] == pytest.approx(rtol / 10)
+    assert not r.converged and r.cause is Cause.TOL_NOT_RESOLVABLE and r.n_sim <= 8
+    assert "loosen tol" in r.message
+    fine = dataclasses.replace(opts, rtol=rtol / 10, atol=opts.atol / 10)
+    true_err = abs(le.simulate(EQ3, r.lam, options=fine).x_max - reference.x_max(EQ3, r.lam))
+    assert true_err > r.tol
+    assert r.info["integrator_error_estimate"] == pytest.approx(true_err, rel=0.5)
+    # A tol above that error converges, right by the closed form.
+    r = le.solve(EQ3, "newton", tol=20 * true_err, sim_options=opts)
+    assert r.converged and abs(reference.x_max(EQ3, r.lam) - EQ3.x_s) <= r.tol
