@@ -591,6 +591,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     except OSError as exc:             # e.g. a disk that fills up while writing
         _print_error(f"{exc.filename or 'output'}: {exc.strerror or exc}")
         return EXIT_FAILED
+    except ArithmeticError as exc:     # a last resort: the input checks should have caught it
+        _print_error(f"arithmetic {type(exc).__name__} ({exc}) with these parameters; "
+                     "please report the command line")
+        return EXIT_FAILED
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -152,6 +152,8 @@ def rest_point(p: EngineParams, lam: float) -> tuple[float, float, float, float]
     lo, hi = p.x0, None
     for k in range(1, 61):
         b = p.x_m - (p.x_m - p.x0) * 2.0 ** -k
+        if b >= p.x_m:              # no rest point short of the head in double precision
+            break
         if g(b) < 0:
             hi = b
             break

@@ -209,9 +209,10 @@ MAGNITUDE_MAX = 1e150
 
 def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None:
     """Raise ParameterError if a force of the stroke at bore scale ``lam`` (at
-    ``x0`` or ``x_s``), a power of a length in it, or ``c_e`` exceeds
-    ``MAGNITUDE_MAX`` in magnitude (docs/model.md, "Keys"): the model's
-    arithmetic would overflow double precision. Computed in logarithms, so
+    ``x0`` or ``x_s``), a power of a length in it, ``c_e``, or the ratio of
+    the force to ``m_s x_m`` (the square of the stroke's inverse time
+    scale) exceeds ``MAGNITUDE_MAX`` in magnitude (docs/model.md, "Keys"):
+    the model's arithmetic would overflow double precision. Computed in logarithms, so
     the check itself cannot overflow. The key blamed is the one that makes
     the largest factor (``key`` for ``lam``).
     """
@@ -226,7 +227,8 @@ def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None
         return blame, abs(expo * lb)
     log_area = math.log(math.pi / 4) + 2 * math.log(p.b_l)
     checks = [("b_l", 2 * math.log(p.b_l)), ("c_e", math.log(p.c_e) if p.c_e > 0 else -math.inf),
-              ("f_f", math.log(p.f_f) if p.f_f > 0 else -math.inf), (key, 2 * abs(math.log(lam)))]
+              ("f_f", math.log(p.f_f) if p.f_f > 0 else -math.inf), (key, 2 * math.log(lam))]
+    log_force = -math.inf
     for x, x_key in ((p.x0, "x0"), (p.x_s, "x_s")):
         left = [("b_l", log_area), ("p_l", math.log(p.p_l)),
                 power((p.x_m + p.p_l_at) / (p.x_m + x), "p_l_at", small_key=x_key)]
@@ -235,6 +237,9 @@ def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None
         checks += [power(p.x_m + x, "x_m", small_key=x_key), power(p.x_m - x, "x_m", small_key=x_key)]
         for term in (left, kick):
             checks.append((max(term, key=lambda t: t[1])[0], sum(t[1] for t in term)))
+            log_force = max(log_force, sum(t[1] for t in term))
+    # The stroke's time scale sqrt(m_s x_m / F) must not underflow to 0.
+    checks.append(("m_s", -(math.log(p.m_s) + math.log(p.x_m) - log_force) - log_max))
     checks += [power(p.x_m + p.p_l_at, "x_m", small_key="p_l_at"),
                power(p.x_m - p.p_r_at, "x_m", small_key="p_r_at"),
                power(p.x_m - p.x_s, "x_m", n - 1, small_key="x_s")]
@@ -245,9 +250,10 @@ def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None
         if log_value > log_max:
             value = lam if blame == key else getattr(p, blame)
             raise ParameterError(blame, value, f"too large (or small) for double precision: "
-                                 f"with it a force, a load or a power of a length in the stroke "
-                                 f"at lam = {lam:g} exceeds {MAGNITUDE_MAX:g} (SI units), "
-                                 "where the model's arithmetic overflows")
+                                 f"with it a force, a load, a power of a length or the inverse "
+                                 f"square time scale of the stroke at lam = {lam:g} exceeds "
+                                 f"{MAGNITUDE_MAX:g} (SI units), where the model's arithmetic "
+                                 "overflows")
 
 
 def _shown(key: Any) -> str:
