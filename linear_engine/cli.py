@@ -183,22 +183,22 @@ def split_item(flag: str, item: str, example: str) -> tuple[str, str]:
     return key.strip(), text.strip()
 
 
-def parse_set_items(items: Sequence[str]) -> dict[str, float]:
+def parse_set_items(items: Sequence[str]) -> dict[str, Any]:
     """``["KEY=VALUE", ...]`` -> ``{KEY: float(VALUE)}``; later items win.
+
+    The value of a key that is not a parameter stays text: the library's
+    check of the keys (``EngineParams.replace``) names it with the valid ones.
 
     Raises
     ------
     ParameterError
-        On an item without ``=`` or without a key, an unknown key (the message
-        lists the valid ones) or a value that is not a number.
+        On an item without ``=`` or without a key, or a value that is not a number.
     """
     valid = EngineParams.keys()
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, text = split_item("--set", item, "x_m=0.03")
-        if key not in valid:
-            raise ParameterError(key, text, f"unknown key; valid keys: {', '.join(valid)}")
-        out[key] = parse_float(key, text)
+        out[key] = parse_float(key, text) if key in valid else text
     return out
 
 

@@ -239,3 +239,42 @@ def test_sim_options_reach_the_integrator(capsys):
     assert bdf == pytest.approx(simulate(EQ3, 1.04).x_max, abs=1e-11)
     assert cli.main(["simulate", "--lam", "1", "--sim", "bogus=1"]) == 2
     assert_one_error_line(capsys.readouterr().err, "bogus", "unknown integrator option")
+
+
+# -- errors name where a value came from (issue 11, item 11) ----------------------------------------
+def test_error_on_a_preset_value_says_so(capsys):
+    code, out, err = run(capsys, "solve", "--set", "x_s=0.015", "--set", "x_m=0.02")
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "x0 = -0.0225", "must satisfy -x_m < x0 < x_s",
+                          "came from the preset paper-eq3", "--set x0=")
+
+
+def test_error_on_a_file_value_says_so(capsys, tmp_path):
+    f = tmp_path / "p.toml"
+    f.write_text("x0 = -0.021\n")
+    code, out, err = run(capsys, "solve", "--params", str(f), "--set", "x_s=0.015",
+                         "--set", "x_m=0.02")
+    assert code == 2
+    assert_one_error_line(err, "x0 = -0.021", f"came from the file {f}", "--set x0=")
+    # A value the user typed is not given an origin.
+    code, out, err = run(capsys, "solve", "--set", "x0=-0.03")
+    assert code == 2 and "came from" not in err
+    assert_one_error_line(err, "x0 = -0.03", "must satisfy")
+
+
+def test_tol_below_the_floor_is_bad_input(capsys):
+    code, out, err = run(capsys, "solve", "--tol", "1e-300")
+    assert code == 2 and out == ""
+    assert_one_error_line(err, "tol = 1e-300", "4 eps max(|x_s|, x_m)")
+
+
+def test_default_start_follows_the_bounds(capsys):
+    # No --lam0: the start is the nearest bound when 1.0 lies outside them, and the
+    # solve runs (its cause: the root lies above lam_max = 0.9).
+    code, out, err = run(capsys, "solve", "--set", "lam_max=0.9", "--json")
+    doc = json.loads(out)
+    assert code == 1 and err == "" and doc["lam0"] == 0.9
+    assert doc["cause"] == "root_outside_bounds"
+    code, out, err = run(capsys, "solve", "--set", "lam_max=0.9", "--lam0", "1.0")
+    assert code == 2
+    assert_one_error_line(err, "lam0 = 1.0", "lam_min <= lam0 <= lam_max")
