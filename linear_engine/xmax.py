@@ -28,6 +28,9 @@ class XmaxEvaluator:
         Those strokes, in order.
     errors : list of Exception
         Failures swallowed by :func:`xmax_function` (which returns nan).
+    t_guess : float or None
+        The warm start of the next stroke, s: the last turning time (another
+        evaluator of the same problem may set it).
     """
 
     def __init__(self, p: EngineParams, options: SimOptions | None = None):
@@ -36,14 +39,14 @@ class XmaxEvaluator:
         self.log: list[SimResult] = []
         self.errors: list[Exception] = []
         self._cache: dict[float, SimResult] = {}
-        self._t_guess: float | None = None
+        self.t_guess: float | None = None
 
     def __call__(self, lam: float) -> SimResult:
         lam = float(lam)
         r = self._cache.get(lam)
         if r is None:
             try:
-                r = simulate(self.p, lam, options=self.options, t_guess=self._t_guess)
+                r = simulate(self.p, lam, options=self.options, t_guess=self.t_guess)
             except IntegrationError as exc:
                 # Cached too: solve's re-check and diagnosis ask again for the
                 # same lam, and a failing stroke can take CVODES 0.3 s.
@@ -52,7 +55,7 @@ class XmaxEvaluator:
                 self.n_sim += int(r.n_integrations > 0)    # the flat branch integrates nothing
                 self.log.append(r)
                 if r.moves:
-                    self._t_guess = r.t_turn
+                    self.t_guess = r.t_turn
             if len(self._cache) > 64:
                 self._cache.clear()
             self._cache[lam] = r

@@ -170,7 +170,7 @@ def _finish(method: str, prob: Problem, out: Outcome, t0: float) -> SolveResult:
         if inside:
             try:
                 # The decisive level: a stroke the method ended on is reused (cached).
-                s = prob.decisive(lam)
+                s = prob.stroke(lam, prob.decisive)
                 x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
                 err = _error_estimate(prob, s, info)
                 converged = abs(x_max - p.x_s) + err <= prob.tol

@@ -61,6 +61,15 @@ class Problem:
                 return ev
         return self.levels[-1]
 
+    def stroke(self, lam: float, ev: XmaxEvaluator | None = None) -> SimResult:
+        """``ev(lam)`` (default ``self.ev``); a level's first stroke starts its
+        horizon search from another level's last turning time (a stroke
+        without one searched for it at ~4x the cost)."""
+        ev = ev or self.ev
+        if ev.t_guess is None:
+            ev.t_guess = next((e.t_guess for e in self.levels if e.t_guess is not None), None)
+        return ev(lam)
+
     def x_max(self, lam: float, ev: XmaxEvaluator | None = None
               ) -> tuple[float, SimResult | None]:
         """``(x_max, stroke)`` at ``lam``; ``(x_limit, None)`` for a stroke without
@@ -75,7 +84,7 @@ class Problem:
         failure is raised. ``ev`` is the level to integrate at (default ``ev``).
         """
         try:
-            s = (ev or self.ev)(lam)
+            s = self.stroke(lam, ev)
         except IntegrationError as exc:
             if exc.x_limit is not None and \
                     (not exc.reaches_head or self.p.x_s < self.p.x_m * (1.0 - HEAD_GAP)):
