@@ -2,8 +2,10 @@
 
 Each method lives in its own module with an ``Options`` frozen dataclass and
 ``run(problem, options) -> Outcome``. ``solve`` times the method, re-checks
-its answer with ``simulate`` (never trusting a solver's own status), and on
-failure finds the cause: a root outside ``[lam_min, lam_max]``, a piston
+its answer with a stroke at the decisive integrator level (never trusting a
+solver's own status; the iterative methods end on such a stroke, see
+:class:`~.base.Schedule`), and on failure finds the cause
+(``SolveResult.cause``): a root outside ``[lam_min, lam_max]``, a piston
 that moves for no ``lam`` in range, an integrator failure, or the method's
 own limit.
 """
