@@ -17,7 +17,7 @@ import math
 import sys
 import time
 
-from ..params import EngineParams, ParameterError, check_positive
+from ..params import EngineParams, ParameterError, check_positive, kick_head
 from ..results import Cause, SolveResult
 from ..limits import IntegrationError, check_resolvable
 from ..stroke import SimOptions
@@ -250,7 +250,7 @@ def _diagnose(prob: Problem, failure: str | None, cause: Cause | None,
     def gives(x, s):
         if s is not None:
             return f"x_max = {x:.6g} m"
-        return "a stroke into the kickback head" if x == p.x_m else \
+        return "a stroke into the kickback head" if x == kick_head(p) else \
             f"a stroke that creeps to x = {x:.6g} m without turning"
     if lo is not None and not lo.moves:
         return Cause.FLAT_BRANCH, head + (

@@ -29,6 +29,10 @@ def run(prob: Problem, opts: Options) -> Outcome:
         return Outcome(math.nan, 0, [], cause=Cause.NOT_APPLICABLE,
                        failure=f"the closed form holds for c_e = 0 only (c_e = {p.c_e!r} N s/m "
                                "here); use another method, e.g. method='newton'")
+    if p.c_f > 0:
+        return Outcome(math.nan, 0, [], cause=Cause.NOT_APPLICABLE,
+                       failure=f"the closed form holds for c_f = 0 only (c_f = {p.c_f!r} N s/m "
+                               "here); use another method, e.g. method='newton'")
     try:
         lam = reference.lam_star(p)
     except ValueError as exc:           # numerator <= 0: friction eats the driving work
