@@ -249,10 +249,10 @@ MAGNITUDE_MAX = 1e150
 
 def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None:
     """Raise ParameterError if a force of the stroke at bore scale ``lam`` (at
-    ``x0`` or ``x_s``), a power of a length in it, ``c_e``, ``c_f``, ``f_f``, or the ratio of
-    the force to ``m_s x_m`` (the square of the stroke's inverse time
-    scale) exceeds ``MAGNITUDE_MAX`` in magnitude (docs/model.md, "Keys"):
-    the model's arithmetic would overflow double precision. Computed in logarithms, so
+    ``x0`` or ``x_s``), a power of a length in it, ``c_e``, ``c_f`` or ``f_f``
+    exceeds ``MAGNITUDE_MAX`` in magnitude, or the square of the stroke's
+    time scale ``m_s x_m / F`` lies below the normal doubles (docs/model.md,
+    "Keys"): the model's arithmetic would overflow double precision. Computed in logarithms, so
     the check itself cannot overflow. The key blamed is the one that makes
     the largest factor (``key`` for ``lam``).
     """
@@ -281,8 +281,9 @@ def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None
         for term in (left, kick):
             checks.append((max(term, key=lambda t: t[1])[0], sum(t[1] for t in term)))
             log_force = max(log_force, sum(t[1] for t in term))
-    # The stroke's time scale sqrt(m_s x_m / F) must not underflow to 0.
-    checks.append(("m_s", -(math.log(p.m_s) + math.log(p.x_m) - log_force) - log_max))
+    # The square of the stroke's time scale, m_s x_m / F, must be a normal double
+    # (1e-300 kg still integrates; below the normal range the time scale is 0).
+    log_t2 = math.log(p.m_s) + math.log(p.x_m) - log_force
     checks += [power(p.x_m + p.p_l_at, "x_m", small_key="p_l_at"),
                power(x_mr - p.p_r_at, r_key, n_r, "p_r_at", nr_key),
                power(p.x_m - p.x_s, "x_m", n - 1, small_key="x_s")]
@@ -293,10 +294,13 @@ def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None
         if log_value > log_max:
             value = lam if blame == key else getattr(p, blame)
             raise ParameterError(blame, value, f"too large (or small) for double precision: "
-                                 f"with it a force, a load, a power of a length or the inverse "
-                                 f"square time scale of the stroke at lam = {lam:g} exceeds "
-                                 f"{MAGNITUDE_MAX:g} (SI units), where the model's arithmetic "
-                                 "overflows")
+                                 f"with it a force, a load or a power of a length in the "
+                                 f"stroke at lam = {lam:g} exceeds {MAGNITUDE_MAX:g} (SI "
+                                 "units), where the model's arithmetic overflows")
+    if log_t2 < math.log(sys.float_info.min):
+        raise ParameterError("m_s", p.m_s, f"too small for double precision: the square of the "
+                             f"stroke's time scale m_s x_m / F at lam = {lam:g} is below "
+                             f"{sys.float_info.min:.3g} s^2")
 
 
 def kick_head(p) -> Any:

@@ -14,7 +14,7 @@ from helpers import assert_one_error_line
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")
 OVERFLOWS = [("b_l", 1e300), ("c_e", 1e160), ("x_m", 1e300), ("n", 450.0), ("p_l", 1e308),
-             ("f_f", 1e160), ("m_s", 5e-324)]
+             ("f_f", 1e160), ("m_s", 5e-324), ("m_s", 1e-310), ("n_r", 450.0), ("c_f", 1e160)]
 
 
 @pytest.mark.parametrize("key, value", OVERFLOWS)
@@ -29,7 +29,7 @@ def test_overflowing_parameter_cli_exit_2(capsys, key, value):
 def test_overflowing_parameter_api(key, value):
     with pytest.raises(le.ParameterError) as e:
         le.solve(EQ3.replace(**{key: value}), "newton")
-    assert e.value.key == key and e.value.value == value and "overflows" in e.value.rule
+    assert e.value.key == key and e.value.value == value and "double precision" in e.value.rule
 
 
 def test_overflowing_lam(capsys):
@@ -81,3 +81,9 @@ def test_random_extreme_values_never_a_traceback(capsys, seed):
                                              "x_m", "p_l_at", "p_r_at"), (argv, exc)
         except le.IntegrationError:
             assert code == 1 and lam is not None, argv
+
+
+def test_extreme_values_that_still_integrate_are_accepted():
+    # A translator of 1e-300 kg strokes in ~1e-152 s: still a normal double.
+    r = le.solve(EQ3.replace(m_s=1e-300), "newton")
+    assert r.converged and abs(r.lam - le.reference.lam_star(EQ3)) <= 1e-10
