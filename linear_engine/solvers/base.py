@@ -12,7 +12,7 @@ from ..params import EngineParams, kick_head
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
 from ..results import Cause, Iterate
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
-from ..stroke import SimOptions, SimResult
+from ..stroke import SimResult
 from ..xmax import XmaxEvaluator
 
 
