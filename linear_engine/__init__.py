@@ -8,7 +8,7 @@ The public API lives here::
     r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
 """
-from . import reference
+from . import collection, reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import Cause, Iterate, SolveResult
 from .limits import IntegrationError
@@ -20,6 +20,6 @@ from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array"]
 __version__ = "0.1.0"

@@ -15,12 +15,12 @@ EQ3 = le.EngineParams.from_preset("paper-eq3")
 
 
 def test_methods_are_the_contract():
-    assert le.METHODS == ("heuristic", "newton", "ipopt", "shooting", "collocation", "scipy",
-                          "analytic")
+    assert le.METHODS == ("heuristic", "newton", "newton-fd", "secant", "illinois", "halley",
+                          "ipopt", "shooting", "collocation", "scipy", "analytic")
 
 
 @pytest.mark.parametrize("kw, key", [
-    ({"method": "secant"}, "method"),
+    ({"method": "regula-falsi"}, "method"),
     ({"lam0": 0.0}, "lam0"), ({"lam0": math.nan}, "lam0"), ({"lam0": 4.5}, "lam0"),
     ({"tol": -1.0}, "tol"), ({"tol": 1e-300}, "tol"), ({"tol": 1e-17}, "tol"),
     ({"bogus": 1}, "bogus"), ({"max_iter": 0}, "max_iter"), ({"backend": "x"}, "backend"),
