@@ -7,6 +7,7 @@ The public API lives here::
     s = le.simulate(p, lam=1.04)
     r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
+    c = le.solve_cycle(p, free="c_e")          # the periodic cycle: lam and c_e
 """
 from . import reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
@@ -17,9 +18,13 @@ from .solvers import METHODS, options_of, solve
 from .sweep import SweepTable, parse_grid, read_sweep, sweep
 from .sweep import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
+from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
+from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
            "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
-           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array"]
+           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
+           "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
+           "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]
 __version__ = "0.1.0"

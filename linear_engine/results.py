@@ -35,6 +35,16 @@ class Cause(str, enum.Enum):
     SOLVER_FAILURE = "solver_failure"
     #: A discretization (collocation) whose error estimate stays above ``tol`` at its finest mesh.
     DISCRETIZATION = "discretization_error"
+    #: The cycle: no periodic orbit with the unknowns inside their bounds.
+    NO_PERIODIC_ORBIT = "no_periodic_orbit"
+    #: The cycle: the piston sticks at a turning point (friction holds it; no stroke starts).
+    STICKS = "sticks"
+    #: The cycle: the free key would have to leave its bounds (e.g. a load c_e < 0).
+    FREE_KEY_OUT_OF_BOUNDS = "free_key_out_of_bounds"
+    #: The cycle: the operating point is unstable (|mu| >= 1): marching moves away from it.
+    UNSTABLE = "unstable"
+    #: The cycle: the iteration (Newton, march) moved away instead of settling.
+    DIVERGED = "diverged"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -1,0 +1,571 @@
+"""One engine cycle: the power stroke and the return stroke (docs/cycle.md), CVODES.
+
+From the left turning point ``x_L`` at rest the heat ``q_in`` is released at
+constant volume, the power stroke (``v >= 0``) runs to its turning point
+``x_R``, the burnt charge is replaced there and the return stroke
+(``v <= 0``) runs back to the next left turning point ``x_L'``.
+
+Both strokes are integrated with their forward sensitivity equations with
+respect to three parameters, ``theta = (lam, free key, x_L)``, in time scaled
+by the horizon ``T`` (one integrator per free key, built once on symbolic
+parameters). The sensitivities run through both strokes: the return stroke
+starts at ``x_R`` with ``dx_R/dtheta``. Turning points are found without
+integrator events, as for the single stroke: bracket the sign change of
+``v`` on a grid, Newton on the time after the last grid point, and a Taylor
+finish that needs no integration. At a turn ``v = 0``, so
+``dx_turn/dtheta = S_x`` there (the time's sensitivity drops out).
+"""
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+import re
+
+import casadi as ca
+import numpy as np
+
+from . import model
+from .limits import HEAD_GAP
+from .params import EngineParams, ParameterError, check_positive, kick_head
+from .results import Cause, jsonable
+from .stroke import SimOptions
+
+__all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
+
+#: Keys that may be the design problem's second unknown: every key of the
+#: cycle's model with a ``> 0`` or ``>= 0`` rule (``x_s`` and the bounds of
+#: ``lam`` do not enter the cycle's equations).
+FREE_KEYS = ("c_e", "q_in", "p_r", "p_l", "m_s", "b_l", "f_f", "c_f")
+
+#: Sensitivity directions: ``lam``, the free key, the left turning point.
+DIRECTIONS = 3
+
+_CV_FLAG = re.compile(r"CV_[A-Z_]+")
+
+
+class CycleFailure(RuntimeError):
+    """A cycle that cannot be completed, with its cause.
+
+    Attributes
+    ----------
+    cause : Cause
+    reason : str
+        What happened, in words.
+    """
+
+    def __init__(self, cause: Cause, reason: str):
+        self.cause, self.reason = cause, reason
+        super().__init__(reason)
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CycleRun:
+    """One simulated cycle from rest at ``x_l``.
+
+    Attributes
+    ----------
+    lam : float
+        Bore scale, dimensionless.
+    free : str
+        The key of the second sensitivity direction.
+    x_l, x_r, x_l_next : float
+        Left turning point (start), right turning point, next left turning point, m.
+    t_power, t_return : float
+        Durations of the power and return strokes, s.
+    dx_r, dx_l_next : ndarray (3,)
+        Derivatives of ``x_r`` and ``x_l_next`` with respect to ``(lam, free, x_l)``
+        (m per unit of each; nan without sensitivities).
+    v2_power, v2_return : float
+        ``integral of v^2 dt`` over each stroke, m^2/s (energy per N s/m of load).
+    v_peak_power, v_peak_return : float
+        Largest speed on each stroke, m/s.
+    t, x, v : ndarray
+        Trajectory of both strokes (s, m, m/s), the return stroke after the power stroke.
+    n_integrations : int
+        CVODES calls the cycle took.
+    """
+
+    lam: float
+    free: str
+    x_l: float
+    x_r: float
+    x_l_next: float
+    t_power: float
+    t_return: float
+    dx_r: np.ndarray
+    dx_l_next: np.ndarray
+    v2_power: float
+    v2_return: float
+    v_peak_power: float
+    v_peak_return: float
+    t: np.ndarray
+    x: np.ndarray
+    v: np.ndarray
+    n_integrations: int
+
+    @property
+    def mu(self) -> float:
+        """Multiplier ``d x_l_next / d x_l`` of the return map at fixed ``lam`` and keys."""
+        return float(self.dx_l_next[2])
+
+
+def heat_work(p: EngineParams, x_l: float, x_r: float) -> float:
+    """Work of the heat term over the power stroke ``x_l -> x_r``, J: the Otto-cycle
+    work ``q_in (1 - ((x_m + x_l) / (x_m + x_r))^(n - 1))``."""
+    return p.q_in * -math.expm1((p.n - 1) * math.log((p.x_m + x_l) / (p.x_m + x_r)))
+
+
+# -- the integrators ----------------------------------------------------------------
+# Scaled state y = [x/x_m, v T/x_m, then per direction j: Sx_j/x_m, Sv_j T/x_m]
+# over tau in [0, 1], S_j = dz/dtheta_j * nom_j (nom: a nominal size of theta_j),
+# so that every component is O(1). Parameters: [lam, T, x_l, nom (3), keys...].
+
+@functools.lru_cache(maxsize=32)
+def _integrators(phase: str, free: str, opts: SimOptions):
+    P, pvec = model.symbolic_params()
+    lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
+    nom = ca.SX.sym("nom", DIRECTIONS)
+    z = ca.SX.sym("z", 2)
+    S = ca.SX.sym("S", 2, DIRECTIONS)
+    F = model.force_power(P, z[0], z[1], lam, xl) if phase == "power" else \
+        model.force_return(P, z[0], z[1], lam)
+    f = ca.vertcat(z[1], F / P.m_s)
+    theta = [lam, getattr(P, free), xl]
+    jz = ca.jacobian(f, z)
+    dS = ca.horzcat(*[jz @ S[:, j] + ca.jacobian(f, theta[j]) * nom[j] for j in range(DIRECTIONS)])
+    n_s = 2 * DIRECTIONS if opts.sensitivities else 0
+    phys = ca.vertcat(z, ca.vec(S))[: 2 + n_s]
+    rhs = ca.vertcat(f, ca.vec(dS))[: 2 + n_s]
+    y = ca.SX.sym("y", 2 + n_s)
+    unscale = ca.repmat(ca.vertcat(P.x_m, P.x_m / T), 1 + n_s // 2, 1)
+    scale = ca.repmat(ca.vertcat(T / P.x_m, T ** 2 / P.x_m), 1 + n_s // 2, 1)
+    dyn = ca.substitute(scale * rhs, phys, unscale * y)
+    v = P.x_m * y[1] / T
+    par = ca.vertcat(lam, T, xl, nom, pvec)
+    dae = {"x": y, "p": par, "ode": dyn, "quad": T * v ** 2}
+    grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
+    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
+          "linear_multistep_method": opts.method,
+          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
+          "disable_internal_warnings": True, "show_eval_warnings": False}
+    if opts.method == "adams":
+        cv["max_order"] = 8         # as for the stroke (stroke.py): steadier near a head
+    # d/dt of [z, S] in physical units: the Taylor finish of the sensitivities.
+    pphys = ca.vertcat(lam, xl, nom, pvec)
+    full = ca.Function("rhs", [ca.vertcat(z, ca.vec(S)), pphys],
+                       [ca.vertcat(f, ca.vec(dS))])
+    name = f"cycle_{phase}_{free}"
+    return (ca.integrator(name, "cvodes", dae, 0.0, grid, cv),
+            ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv), grid, full)
+
+
+def _hermite(h, v0, a0, v1, a1):
+    """Coefficients (c3, c2, c1, c0) of the cubic Hermite interpolant of v on s in [0, 1]."""
+    return (2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1), h * a0, v0)
+
+
+def _hermite_root(h, v0, a0, v1, a1):
+    """Root in (0, h) of the Hermite interpolant of v (v0 > 0 >= v1)."""
+    c3, c2, c1, c0 = _hermite(h, v0, a0, v1, a1)
+    lo, hi, s = 0.0, 1.0, v0 / (v0 - v1)
+    for _ in range(60):
+        fs = ((c3 * s + c2) * s + c1) * s + c0
+        lo, hi = (s, hi) if fs > 0 else (lo, s)
+        df = (3 * c3 * s + 2 * c2) * s + c1
+        step = s - fs / df if df != 0 else -1.0
+        s_new = step if lo < step < hi else 0.5 * (lo + hi)
+        if abs(s_new - s) <= 1e-15:
+            break
+        s = s_new
+    return s * h
+
+
+def _peak(t, v, a) -> float:
+    """Largest ``v`` over the grid samples, refined where ``a`` changes sign (Hermite cubic)."""
+    i = int(np.argmax(v))
+    best = float(v[i])
+    for j in (i - 1, i):
+        if 0 <= j < len(t) - 1 and a[j] >= 0 >= a[j + 1]:
+            h = t[j + 1] - t[j]
+            c3, c2, c1, c0 = _hermite(h, v[j], a[j], v[j + 1], a[j + 1])
+            for s in np.roots([3 * c3, 2 * c2, c1]):
+                if abs(s.imag) < 1e-12 and 0 <= s.real <= 1:
+                    s = s.real
+                    best = max(best, float(((c3 * s + c2) * s + c1) * s + c0))
+    return best
+
+
+class _Phase:
+    """Integrates chunks of one stroke of the cycle in physical variables."""
+
+    def __init__(self, run: "_CycleSim", phase: str):
+        self.c, self.phase = run, phase
+        self.sign = 1.0 if phase == "power" else -1.0
+        self.I, self.I_end, self.frac, self.rhs = _integrators(phase, run.free, run.opts)
+
+    def accel(self, x, v):
+        c = self.c
+        F = model.force_power(c.p, x, v, c.lam, c.x_l) if self.phase == "power" else \
+            model.force_return(c.p, x, v, c.lam)
+        return np.asarray(F, dtype=float) / c.p.m_s
+
+    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
+        c = self.c
+        xm = c.p.x_m
+        sc = np.tile([xm, xm / T], len(w0) // 2)
+        c.calls += 1
+        try:
+            r = (self.I_end if end_only else self.I)(
+                x0=w0 / sc, p=[c.lam, T, c.x_l] + c.nom + c.pv)
+        except RuntimeError as exc:
+            m = _CV_FLAG.search(str(exc))
+            raise CycleFailure(Cause.INTEGRATOR_FAILURE,
+                               f"CVODES failed on the {self.phase} stroke "
+                               f"({m.group(0) if m else str(exc).splitlines()[-1]})") from None
+        w = np.array(r["xf"]) * sc[:, None]
+        if not np.all(np.isfinite(w)):
+            raise CycleFailure(Cause.INTEGRATOR_FAILURE,
+                               f"non-finite state on the {self.phase} stroke")
+        return (T if end_only else T * self.frac), w, np.array(r["qf"])[0]
+
+    def _head_check(self, x):
+        c = self.c
+        if self.sign > 0 and np.max(x) > c.x_head_r:
+            raise CycleFailure(Cause.INTO_HEAD, "the power stroke runs into the kickback head "
+                               f"x_mr = {kick_head(c.p)!r} m: lam is too small (or the heat "
+                               "too large) for these parameters")
+        if self.sign < 0 and np.min(x) < c.x_head_l:
+            raise CycleFailure(Cause.INTO_HEAD, "the return stroke runs into the left head "
+                               f"-x_m = {-c.p.x_m!r} m: lam is too large for these parameters")
+
+    def stroke(self, w_start: np.ndarray, T0: float):
+        """Integrate from rest at ``w_start`` to the first turn; see the module docstring.
+
+        Returns (t_turn, w_turn (physical, v = 0), t, x, v samples, integral of v^2, v_peak).
+        """
+        s = self.sign
+        N = len(self.frac)
+        for _attempt in range(6):
+            ts, ws, qs = [np.zeros(1)], [w_start[:, None]], [np.zeros(1)]
+            t_off, q_off, w0, T = 0.0, 0.0, w_start, T0
+            for _chunk in range(40):
+                t, w, q = self.run(w0, T)
+                self._head_check(w[0])
+                ts.append(t_off + t); ws.append(w); qs.append(q_off + q)
+                if np.any(s * w[1] <= 0):
+                    break
+                t_off, q_off, w0, T = t_off + T, q_off + q[-1], w[:, -1], 2 * T
+            else:
+                raise CycleFailure(Cause.OVERDAMPED, f"the {self.phase} stroke has no turning "
+                                   "point: the load and viscous friction overdamp it (it creeps "
+                                   "to its rest point); lower c_e or c_f")
+            t, w, q = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(qs)
+            k = int(np.nonzero(s * w[1, 1:] <= 0)[0][0])     # last point with s v > 0
+            if k >= N // 8:
+                break
+            T0 = 1.3 * t[k + 1]     # too few points before the turn: a finer first chunk
+        else:
+            raise CycleFailure(Cause.INTEGRATOR_FAILURE,
+                               f"the {self.phase} stroke's turning point bracket did not settle")
+        wk, tk, qk = w[:, k], t[k], q[k]
+        a = self.accel(w[0], w[1])
+        lo, hi = 0.0, t[k + 1] - tk
+        d = _hermite_root(hi, s * wk[1], s * a[k], s * w[1, k + 1], s * a[k + 1])
+        for _newton in range(100):
+            _, wd, qd = self.run(wk, d, end_only=True)
+            x, v = wd[0, -1], wd[1, -1]
+            acc = float(self.accel(x, v))
+            delta = -v / acc if s * acc < 0 else math.inf
+            gap = min(self.c.xr_lim - x, self.c.p.x_m + x)
+            if abs(delta) <= 1e-6 * (tk + d) and abs(acc) * delta ** 2 <= 1e-6 * gap:
+                break
+            lo, hi = (d, hi) if s * v > 0 else (lo, d)
+            d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
+        else:
+            raise CycleFailure(Cause.INTEGRATOR_FAILURE,
+                               f"Newton on the {self.phase} stroke's turning time did not converge")
+        we = wd[:, -1].copy()
+        # Taylor finish to v = 0: x and, to first order in delta, the sensitivities.
+        x_turn = x + v * delta + 0.5 * acc * delta ** 2
+        if len(we) > 2:
+            c = self.c
+            sdot = np.array(self.rhs(we, [c.lam, c.x_l] + c.nom + c.pv)).ravel()
+            we[2:] += delta * sdot[2:]
+        we[0], we[1] = x_turn, 0.0
+        self._head_check(np.array([x_turn]))
+        t_turn = tk + d + delta
+        keep = t < t_turn
+        tt, xx, vv = np.append(t[keep], t_turn), np.append(w[0, keep], x_turn), \
+            np.append(w[1, keep], 0.0)
+        v2 = float(qk + qd[-1] + v * v * delta)
+        v_peak = _peak(tt, s * vv, s * self.accel(xx, vv))
+        return t_turn, we, tt, xx, vv, v2, v_peak
+
+
+class _CycleSim:
+    def __init__(self, p: EngineParams, lam: float, x_l: float, free: str, opts: SimOptions,
+                 nom):
+        self.p, self.lam, self.x_l, self.free, self.opts = p, lam, x_l, free, opts
+        self.pv = list(p.resolved().values())
+        self.nom = [float(v) for v in nom]
+        self.calls = 0
+        self.xr_lim = kick_head(p)
+        self.x_head_r = self.xr_lim * (1.0 - HEAD_GAP)
+        self.x_head_l = -p.x_m * (1.0 - HEAD_GAP)
+
+
+def _t_estimate(p: EngineParams, F0: float, span: float) -> float:
+    """A rough stroke time, s: the half period of a spring of stiffness ``2 F0 / span``."""
+    return math.pi * math.sqrt(p.m_s * span / (2.0 * abs(F0)))
+
+
+def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
+                   free: str = "c_e", options: SimOptions | None = None,
+                   t_guess: tuple[float, float] | None = None) -> CycleRun:
+    """Integrate one cycle from rest at ``x_l``: heat release, power stroke to ``x_r``,
+    scavenging, return stroke to ``x_l_next``.
+
+    Parameters
+    ----------
+    p : EngineParams
+    lam : float
+        Bore scale, dimensionless, ``> 0``.
+    x_l : float, optional
+        Left turning point, m; default ``-x_s``. ``-x_m < x_l < x_mr``.
+    free : str
+        The key of the second sensitivity direction (see :data:`FREE_KEYS`).
+    options : SimOptions, optional
+        Integrator options; ``sensitivities=False`` skips the sensitivity
+        equations (``dx_r``, ``dx_l_next`` are then nan).
+    t_guess : (float, float), optional
+        Expected durations of the two strokes, s (e.g. from a nearby cycle);
+        any positive values give the same answer, only the cost differs.
+
+    Returns
+    -------
+    CycleRun
+
+    Raises
+    ------
+    CycleFailure
+        When a stroke sticks (``cause = Cause.STICKS``), runs into a head,
+        has no turning point, or CVODES fails.
+    ParameterError
+        On a bad ``lam``, ``x_l`` or ``free``.
+    """
+    check_positive("lam", lam)
+    lam = float(lam)
+    x_l = -p.x_s if x_l is None else float(x_l)
+    if not (isinstance(x_l, float) and math.isfinite(x_l)) or not -p.x_m < x_l < kick_head(p):
+        raise ParameterError("x_l", x_l, f"must satisfy -x_m < x_l < x_mr "
+                             f"(x_m = {p.x_m!r}, x_mr = {kick_head(p)!r})")
+    if free not in FREE_KEYS:
+        raise ParameterError("free", free, f"must be one of {', '.join(FREE_KEYS)}")
+    opts = options or SimOptions()
+    nom = (lam, abs(getattr(p, free)) or 1.0, p.x_m)
+    c = _CycleSim(p, lam, x_l, free, opts, nom)
+    A = p.area
+    gas = lambda x: float(A * model.pressure_left(p, x) - lam ** 2 * A * model.pressure_kick(p, x))
+    F0 = float(model.force_power(p, x_l, 0.0, lam, x_l))
+    if F0 <= 0:
+        raise CycleFailure(Cause.STICKS, f"no power stroke: the net force at x_L = {x_l!r} m "
+                           f"after the heat release is {F0:.4g} N <= 0 (friction f_f = "
+                           f"{p.f_f!r} N holds the piston); lower lam or f_f, or raise q_in")
+    n_s = 2 * DIRECTIONS if opts.sensitivities else 0
+    w0 = np.zeros(2 + n_s)
+    w0[0] = x_l
+    if n_s:
+        w0[2 + 2 * 2] = nom[2]          # dx(0)/dx_l = 1, in units of nom
+    power, ret = _Phase(c, "power"), _Phase(c, "return")
+    T1 = 1.15 * t_guess[0] if t_guess else _t_estimate(p, F0, kick_head(p) - x_l)
+    t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
+    x_r = w1[0]
+    g = gas(x_r)
+    if abs(g) <= p.f_f or g + p.f_f >= 0:
+        raise CycleFailure(Cause.STICKS, f"the piston sticks at x_R = {x_r:.9g} m: the gas "
+                           f"force there, {g:.4g} N, does not exceed the friction f_f = "
+                           f"{p.f_f!r} N, so no return stroke starts; lower f_f or raise lam")
+    w2 = np.zeros_like(w1)
+    w2[0] = x_r
+    w2[2::2] = w1[2::2]               # the return stroke starts at x_R: dx/dtheta = dx_R/dtheta
+    T2 = 1.15 * t_guess[1] if t_guess else _t_estimate(p, g + p.f_f, x_r + p.x_m)
+    t2, w3, tr, xr, vr, v2r, vrk = ret.stroke(w2, T2)
+    scale = np.array(nom)
+    dx_r = w1[2::2] / scale if n_s else np.full(DIRECTIONS, math.nan)
+    dx_l = w3[2::2] / scale if n_s else np.full(DIRECTIONS, math.nan)
+    return CycleRun(lam, free, x_l, float(x_r), float(w3[0]), float(t1), float(t2),
+                    dx_r, dx_l, v2p, v2r, float(vpk), float(vrk),
+                    np.concatenate([tp, t1 + tr[1:]]), np.concatenate([xp, xr[1:]]),
+                    np.concatenate([vp, vr[1:]]), c.calls)
+
+
+# -- results ----------------------------------------------------------------------
+@dataclasses.dataclass(frozen=True)
+class CycleIterate:
+    """One iterate of a cycle solver: the unknowns and the turning points they gave.
+
+    Attributes
+    ----------
+    lam : float
+        Bore scale, dimensionless.
+    value : float or None
+        The free key's value (design problem), None for an operating point.
+    x_l, x_r, x_l_next : float
+        Left turning point (start), right turning point, next left turning point, m
+        (nan where the cycle failed).
+    """
+
+    lam: float
+    value: float | None
+    x_l: float
+    x_r: float
+    x_l_next: float
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CycleResult:
+    """A periodic cycle (design problem or operating point) and how it was found.
+
+    Attributes
+    ----------
+    method, problem : str
+        The method, and ``"design"`` or ``"operating_point"``.
+    free : str or None
+        The design problem's second unknown (None for an operating point).
+    free_value : float or None
+        Its value, in its unit.
+    lam : float
+        Bore scale, dimensionless.
+    x_l, x_r, x_l_next : float
+        Left and right turning points of the cycle and the next left turning point, m.
+    residual : tuple of float
+        ``(x_r - x_r_target, x_l_next - x_l)`` (design) or ``(x_l_next - x_l,)``, m,
+        from the re-check simulation.
+    converged : bool
+        Every residual ``<= tol`` in magnitude, from the re-check, never from a solver's status.
+    cause : str
+        A :class:`~linear_engine.results.Cause` value.
+    message : str
+        What happened; on failure, the cause and what to try.
+    iterations, n_sim : int
+        The method's iterations, and cycles simulated (the re-check included).
+    time_s : float
+        Wall time, s.
+    history : tuple of CycleIterate
+    tol : float
+        Tolerance on the residuals, m.
+    lam0, start : float
+        The starts of ``lam`` and of the free key (``start`` None for an operating point;
+        for an operating point ``start_x_l`` is the start of ``x_l``).
+    t_power, t_return : float
+        Durations of the power and return strokes, s.
+    frequency : float
+        ``1 / (t_power + t_return)``, Hz.
+    energy_out : float
+        Electrical energy per cycle, ``integral of c_e v^2 dt``, J.
+    power : float
+        ``energy_out * frequency``, W.
+    efficiency : float
+        ``energy_out / q_in``, dimensionless.
+    friction_losses : float
+        ``e_viscous + e_coulomb``, J per cycle.
+    e_viscous, e_coulomb : float
+        ``integral of c_f v^2 dt`` and ``f_f`` times the distance travelled, J per cycle.
+    heat_work : float
+        Work of the heat term over the power stroke, J (the invariant's right side).
+    v_peak_power, v_peak_return, v_peak : float
+        Largest speeds on the power stroke, the return stroke and the cycle, m/s.
+    p_peak_l : float
+        Combustion-chamber pressure at ``x_l`` right after the heat release, Pa.
+    p_peak_r : float
+        Kickback-chamber pressure at ``x_r``, Pa.
+    compression_ratio_l, compression_ratio_r : float
+        ``(x_m + x_r) / (x_m + x_l)`` and ``(x_mr - x_l) / (x_mr - x_r)``, dimensionless.
+    mu : float
+        Multiplier ``d x_l_next / d x_l`` of the return map at fixed ``lam`` and keys
+        (from the sensitivities), dimensionless.
+    stable : bool
+        ``|mu| < 1``.
+    t, x, v : ndarray
+        Trajectory of both strokes (s, m, m/s).
+    info : dict
+        Method-specific details.
+    """
+
+    method: str
+    problem: str
+    free: str | None
+    free_value: float | None
+    lam: float
+    x_l: float
+    x_r: float
+    x_l_next: float
+    residual: tuple
+    converged: bool
+    cause: str
+    message: str
+    iterations: int
+    n_sim: int
+    time_s: float
+    history: tuple
+    tol: float
+    lam0: float
+    start: float | None
+    t_power: float = math.nan
+    t_return: float = math.nan
+    frequency: float = math.nan
+    energy_out: float = math.nan
+    power: float = math.nan
+    efficiency: float = math.nan
+    friction_losses: float = math.nan
+    e_viscous: float = math.nan
+    e_coulomb: float = math.nan
+    heat_work: float = math.nan
+    v_peak_power: float = math.nan
+    v_peak_return: float = math.nan
+    v_peak: float = math.nan
+    p_peak_l: float = math.nan
+    p_peak_r: float = math.nan
+    compression_ratio_l: float = math.nan
+    compression_ratio_r: float = math.nan
+    mu: float = math.nan
+    stable: bool = False
+    t: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    x: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    v: np.ndarray = dataclasses.field(default_factory=lambda: np.zeros(0))
+    info: dict = dataclasses.field(default_factory=dict)
+
+    def to_dict(self, trajectory: bool = True) -> dict:
+        """JSON-ready fields (history as dicts, arrays as lists, nan as None)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["history"] = [dataclasses.asdict(h) for h in self.history]
+        if not trajectory:
+            for k in ("t", "x", "v"):
+                d.pop(k)
+        return jsonable(d)
+
+
+def cycle_outputs(p: EngineParams, run: CycleRun) -> dict:
+    """The engineering outputs of a simulated cycle (the fields of :class:`CycleResult`)."""
+    x_mr = kick_head(p)
+    e_out = p.c_e * (run.v2_power + run.v2_return)
+    e_visc = p.c_f * (run.v2_power + run.v2_return)
+    e_coul = p.f_f * ((run.x_r - run.x_l) + (run.x_r - run.x_l_next))
+    period = run.t_power + run.t_return
+    A = p.area
+    return dict(
+        lam=run.lam, x_l=run.x_l, x_r=run.x_r, x_l_next=run.x_l_next,
+        t_power=run.t_power, t_return=run.t_return, frequency=1.0 / period,
+        energy_out=e_out, power=e_out / period,
+        efficiency=e_out / p.q_in if p.q_in > 0 else math.nan,
+        friction_losses=e_visc + e_coul, e_viscous=e_visc, e_coulomb=e_coul,
+        heat_work=heat_work(p, run.x_l, run.x_r),
+        v_peak_power=run.v_peak_power, v_peak_return=run.v_peak_return,
+        v_peak=max(run.v_peak_power, run.v_peak_return),
+        p_peak_l=float(model.pressure_left(p, run.x_l))
+        + p.q_in * (p.n - 1) / (A * (p.x_m + run.x_l)),
+        p_peak_r=float(model.pressure_kick(p, run.x_r)),
+        compression_ratio_l=(p.x_m + run.x_r) / (p.x_m + run.x_l),
+        compression_ratio_r=(x_mr - run.x_l) / (x_mr - run.x_r),
+        mu=run.mu, stable=bool(abs(run.mu) < 1), t=run.t, x=run.x, v=run.v)

@@ -1,0 +1,148 @@
+"""Newton on the cycle's residuals with the Jacobian from CVODES forward sensitivities.
+
+Design: unknowns ``(lam, free key)``, residual ``(x_R - x_R_target, x_L' - x_L)``;
+the Jacobian's columns are the sensitivities of ``x_R`` and ``x_L'`` with
+respect to ``lam`` and the free key, carried through both strokes.
+Operating point: unknown ``x_L``, residual ``x_L' - x_L``, derivative
+``mu - 1``. Safeguards: ``lam`` kept in ``[lam_min, lam_max]``, the free key
+above a tenth of its value per step (its rule is ``> 0`` or ``>= 0``), ``x_L``
+between the left head and ``x_R``; a step whose cycle fails or whose residual
+does not fall is halved.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..results import Cause
+from .base import CycleOutcome, CycleProblem, max_abs, record, try_run
+
+#: Halvings of a step before the line search gives up.
+_MAX_HALVINGS = 10
+#: Successive steps cut short by a bound before the root is declared outside it.
+_MAX_AT_BOUND = 4
+
+
+def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) -> CycleOutcome:
+    """Solve the design problem from ``(lam0, start)``."""
+    p = prob.p
+    lam, k = lam0, start
+    history: list = []
+    run, err = try_run(prob, lam, k)
+    record(history, lam, k, run, prob.x_l)
+    if err:
+        return CycleOutcome(lam, k, prob.x_l, 0, history, f"at the start: {err.reason}", err.cause)
+    at_bound = {"lam": 0, "key": 0}
+    for it in range(1, max_iter + 1):
+        r = np.array([run.x_r - prob.x_r, run.x_l_next - prob.x_l])
+        if max_abs(r) <= prob.tol:
+            return CycleOutcome(lam, k, prob.x_l, it - 1, history)
+        J = np.array([run.dx_r[:2], run.dx_l_next[:2]])
+        try:
+            step = -np.linalg.solve(J, r)
+        except np.linalg.LinAlgError:
+            return CycleOutcome(lam, k, prob.x_l, it, history, "singular Jacobian: the "
+                                f"residuals do not depend on lam and {prob.free} here",
+                                Cause.SOLVER_FAILURE)
+        if not np.all(np.isfinite(step)):
+            return CycleOutcome(lam, k, prob.x_l, it, history, "non-finite Newton step",
+                                Cause.SOLVER_FAILURE)
+        t, hit = 1.0, set()
+        if lam + step[0] < p.lam_min or lam + step[0] > p.lam_max:
+            bound = p.lam_min if step[0] < 0 else p.lam_max
+            t = min(t, 0.9 * (bound - lam) / step[0]) if bound != lam else 0.0
+            hit.add("lam")
+        if k + step[1] < 0.1 * k:
+            t = min(t, 0.9 * k / -step[1])
+            hit.add("key")
+        for name in at_bound:
+            at_bound[name] = at_bound[name] + 1 if name in hit else 0
+        if at_bound["key"] >= _MAX_AT_BOUND:
+            return CycleOutcome(lam, k, prob.x_l, it, history,
+                                f"the free key {prob.free} is driven to 0 (its bound): no "
+                                f"periodic orbit with {prob.free} > 0 holds this stroke",
+                                Cause.FREE_KEY_OUT_OF_BOUNDS)
+        if at_bound["lam"] >= _MAX_AT_BOUND or t == 0.0:
+            return CycleOutcome(lam, k, prob.x_l, it, history,
+                                f"lam is driven to its bound ([{p.lam_min}, {p.lam_max}]): no "
+                                "periodic orbit inside the bounds", Cause.NO_PERIODIC_ORBIT)
+        norm = np.linalg.norm(r / p.x_s)
+        best = accepted = None
+        for _half in range(_MAX_HALVINGS):
+            lt, kt = lam + t * step[0], k + t * step[1]
+            trial, err = try_run(prob, lt, kt)
+            record(history, lt, kt, trial, prob.x_l)
+            if trial is not None:
+                rt = np.array([trial.x_r - prob.x_r, trial.x_l_next - prob.x_l])
+                nt = np.linalg.norm(rt / p.x_s)
+                if best is None or nt < best[0]:
+                    best = (nt, lt, kt, trial)
+                if nt < (1 - 1e-4 * t) * norm or max_abs(rt) <= prob.tol:
+                    accepted = (lt, kt, trial)
+                    break
+            t *= 0.5
+        if accepted is None:
+            if best is None:
+                return CycleOutcome(lam, k, prob.x_l, it, history, "every shortened step "
+                                    f"failed: {err.reason}", err.cause)
+            if best[0] >= norm:
+                return CycleOutcome(lam, k, prob.x_l, it, history,
+                                    "the residual stopped falling at "
+                                    f"{max_abs(r):.3g} m > tol = {prob.tol:g} m",
+                                    Cause.TOL_NOT_RESOLVABLE if max_abs(r) <= 1e-9
+                                    else Cause.DIVERGED)
+            accepted = best[1:]
+        lam, k, run = accepted
+    return CycleOutcome(lam, k, prob.x_l, max_iter, history,
+                        f"no convergence in {max_iter} Newton iterations", Cause.MAX_ITERATIONS)
+
+
+def operating_point(prob: CycleProblem, lam: float, x_l0: float,
+                    max_iter: int = 40) -> CycleOutcome:
+    """Find ``x_L`` with ``x_L' = x_L`` at fixed ``lam`` and keys, from ``x_l0``."""
+    p = prob.p
+    x = x_l0
+    history: list = []
+    run, err = try_run(prob, lam, None, x)
+    record(history, lam, None, run, x)
+    if err:
+        return CycleOutcome(lam, None, x, 0, history, f"at the start: {err.reason}", err.cause)
+    for it in range(1, max_iter + 1):
+        g = run.x_l_next - x
+        if abs(g) <= prob.tol:
+            return CycleOutcome(lam, None, x, it - 1, history, info={"mu": run.mu})
+        dg = run.mu - 1.0
+        if dg == 0 or not math.isfinite(dg):
+            return CycleOutcome(lam, None, x, it, history, "mu = 1: the return map is flat "
+                                "here; Newton has no step", Cause.SOLVER_FAILURE)
+        step = -g / dg
+        lo = -p.x_m + 0.1 * (p.x_m + x)           # at most 90% of the way to the left head
+        hi = x + 0.9 * (run.x_r - x)              # and to the right turning point
+        t = 1.0
+        if x + step < lo:
+            t = (lo - x) / step
+        elif x + step > hi:
+            t = (hi - x) / step
+        best = None
+        for _half in range(_MAX_HALVINGS):
+            xt = x + t * step
+            trial, err = try_run(prob, lam, None, xt)
+            record(history, lam, None, trial, xt)
+            if trial is not None:
+                gt = trial.x_l_next - xt
+                if best is None or abs(gt) < best[0]:
+                    best = (abs(gt), xt, trial)
+                if abs(gt) < (1 - 1e-4 * t) * abs(g) or abs(gt) <= prob.tol:
+                    break
+            t *= 0.5
+        if best is None:
+            return CycleOutcome(lam, None, x, it, history, f"every shortened step failed: "
+                                f"{err.reason}", err.cause)
+        if best[0] >= abs(g):
+            return CycleOutcome(lam, None, x, it, history, "the drift stopped falling at "
+                                f"{abs(g):.3g} m > tol = {prob.tol:g} m",
+                                Cause.TOL_NOT_RESOLVABLE if abs(g) <= 1e-9 else Cause.DIVERGED)
+        _, x, run = best
+    return CycleOutcome(lam, None, x, max_iter, history,
+                        f"no convergence in {max_iter} Newton iterations", Cause.MAX_ITERATIONS)
