@@ -35,8 +35,9 @@ __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work
 
 #: Keys that may be the design problem's second unknown: every key of the
 #: cycle's model with a ``> 0`` or ``>= 0`` rule (``x_s`` and the bounds of
-#: ``lam`` do not enter the cycle's equations).
-FREE_KEYS = ("c_e", "q_in", "p_r", "p_l", "m_s", "b_l", "f_f", "c_f")
+#: ``lam`` do not enter the cycle's equations) except ``p_r``, which enters
+#: only as ``lam^2 p_r`` and so cannot be found together with ``lam``.
+FREE_KEYS = ("c_e", "q_in", "p_l", "m_s", "b_l", "f_f", "c_f")
 
 #: Sensitivity directions: ``lam``, the free key, the left turning point.
 DIRECTIONS = 3

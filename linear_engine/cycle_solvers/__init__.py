@@ -57,6 +57,10 @@ def _check_free(p: EngineParams, free) -> str:
     if free not in EngineParams.keys():
         raise ParameterError("free", free, f"unknown key; valid keys: "
                              f"{', '.join(EngineParams.keys())}")
+    if free == "p_r":
+        raise ParameterError("free", free, "p_r enters the model only as lam^2 p_r, so with lam "
+                             "it leaves one unknown for two conditions (x_R and periodicity): "
+                             f"free another key ({', '.join(k for k in FREE_KEYS if k != 'p_r')})")
     if free not in FREE_KEYS:
         raise ParameterError("free", free, "must be a key of the cycle's model with a > 0 or "
                              f">= 0 rule: one of {', '.join(FREE_KEYS)}")
