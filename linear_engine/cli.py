@@ -151,6 +151,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output folder (created if missing; must be writable)")
     format_arg(sp, "figure format (default png)")
     sp.set_defaults(func=cmd_reproduce)
+    _cycle_parser(sub, common)
     return parser
 
 
@@ -547,6 +548,104 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         rows.append(("first failure", f"index {r['index']} ({at}): {r['message']}"))
     print_summary(rows)
     return EXIT_OK if not failed else EXIT_FAILED
+
+
+# -- cycle ------------------------------------------------------------------------
+def _cycle_parser(sub, common) -> None:
+    """The ``cycle`` subcommand's options."""
+    sp = sub.add_parser("cycle", parents=[common], help="the periodic cycle (power + return stroke)",
+                        description="Design: lam and one free key (default c_e) whose periodic "
+                                    "cycle turns at x_L and x_R. With --operating-point: where "
+                                    "the engine settles at a given lam (unknown x_L).")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the design's second unknown (default c_e)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="left turning point, m (default -x_s; the start with --operating-point)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="right turning point, m (default +x_s)")
+    sp.add_argument("--lam0", default=None, metavar="L",
+                    help="start of lam (default: from the strokes' energy balances)")
+    sp.add_argument("--start", default=None, metavar="V",
+                    help="start of the free key (default its value, or an estimate where 0)")
+    sp.add_argument("--operating-point", action="store_true",
+                    help="find the operating point at --lam instead of a design")
+    sp.add_argument("--lam", default=None, metavar="L", help="bore scale (--operating-point)")
+    sp.add_argument("--method", default="newton", metavar="M",
+                    help="newton or scipy; march too with --operating-point (default newton)")
+    sp.add_argument("--tol", default=None, metavar="T",
+                    help="tolerance on the turning points, m (default 1e-10)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/cycle.<format>: x(t), v(t), phase portrait, p-V")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_cycle)
+
+
+def _cycle_rows(r, p: EngineParams) -> list[tuple[str, str]]:
+    rows = [("problem", r.problem), ("method", r.method),
+            ("converged", "yes" if r.converged else f"NO ({r.cause})"),
+            ("lam", f"{r.lam:.12g}")]
+    if r.free:
+        rows.append((r.free, f"{r.free_value:.12g}"))
+    rows += [("x_L, x_R", f"{r.x_l:.9g} m, {r.x_r:.9g} m"),
+             ("residual", ", ".join(f"{x:.3g}" for x in r.residual) + f" m (tol {r.tol:g} m)"),
+             ("iterations", str(r.iterations)), ("n_sim", f"{r.n_sim} cycles"),
+             ("time", f"{r.time_s * 1e3:.1f} ms")]
+    if math.isfinite(r.frequency):
+        rows += [("t_power, t_return", f"{r.t_power * 1e3:.6g} ms, {r.t_return * 1e3:.6g} ms"),
+                 ("frequency", f"{r.frequency:.6g} Hz"),
+                 ("energy_out", f"{r.energy_out:.6g} J per cycle"),
+                 ("power", f"{r.power:.6g} W"), ("efficiency", f"{r.efficiency:.6g} (E_e / q_in)"),
+                 ("friction losses", f"{r.friction_losses:.6g} J per cycle"),
+                 ("v_peak (power, return)", f"{r.v_peak_power:.6g}, {r.v_peak_return:.6g} m/s"),
+                 ("p_peak_l, p_peak_r", f"{r.p_peak_l:.6g} Pa, {r.p_peak_r:.6g} Pa"),
+                 ("compression ratios", f"{r.compression_ratio_l:.6g} (combustion), "
+                                        f"{r.compression_ratio_r:.6g} (kickback)"),
+                 ("mu", f"{r.mu:.9g} ({'stable' if r.stable else 'UNSTABLE'}: |mu| "
+                        f"{'<' if r.stable else '>='} 1)")]
+    return rows + [("message", r.message)]
+
+
+def cmd_cycle(args: argparse.Namespace) -> int:
+    """``linear-engine cycle``: the design problem, or ``--operating-point --lam L``."""
+    from .cycle_solvers import DEFAULT_CYCLE_TOL, operating_point, solve_cycle
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    tol = num("tol", args.tol)
+    tol = DEFAULT_CYCLE_TOL if tol is None else tol
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    if args.operating_point:
+        if args.lam is None:
+            raise ParameterError("--lam", None, "is required with --operating-point")
+        for flag, value in (("--x-r", args.x_r), ("--lam0", args.lam0), ("--start", args.start)):
+            if value is not None:
+                raise ParameterError(flag, value, "applies to the design problem only "
+                                     "(not with --operating-point)")
+        r = operating_point(p, num("lam", args.lam), x_l0=num("x_l0", args.x_l),
+                            method=args.method, tol=tol, options=sim_options(args))
+        q = p
+    else:
+        if args.lam is not None:
+            raise ParameterError("--lam", args.lam, "needs --operating-point (a design finds lam)")
+        r = solve_cycle(p, free=args.free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
+                        lam0=num("lam0", args.lam0), start=num("start", args.start),
+                        method=args.method, tol=tol, options=sim_options(args))
+        q = p.replace(**{r.free: r.free_value}) if r.free_value is not None and \
+            r.free_value >= 0 else p
+    plot_file = None
+    if plot_dir is not None and r.t.size >= 3:
+        from .cycle_figures import cycle_figure
+        plot_file = cycle_figure(r, q, plot_dir / "cycle", args.fmt)
+    if args.json:
+        doc = r.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, q)
+    else:
+        print_summary(_cycle_rows(r, q))
+        if plot_file is not None:
+            print(f"cycle figure: {plot_file}")
+    return EXIT_OK if r.converged else EXIT_FAILED
 
 
 # -- entry point -----------------------------------------------------------------
