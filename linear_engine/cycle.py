@@ -40,7 +40,7 @@ __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work
 FREE_KEYS = ("c_e", "q_in", "p_l", "m_s", "b_l", "f_f", "c_f")
 
 #: Sensitivity directions: ``lam``, the free key, the left turning point.
-DIRECTIONS = 3
+DIRECTIONS = ("lam", "free", "x_l")
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
 
@@ -122,22 +122,25 @@ def heat_work(p: EngineParams, x_l: float, x_r: float) -> float:
 # over tau in [0, 1], S_j = dz/dtheta_j * nom_j (nom: a nominal size of theta_j),
 # so that every component is O(1). Parameters: [lam, T, x_l, nom (3), keys...].
 
-@functools.lru_cache(maxsize=32)
-def _integrators(phase: str, free: str, opts: SimOptions):
+@functools.lru_cache(maxsize=64)
+def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
+    """``dirs``: the sensitivity directions integrated (a subset of DIRECTIONS, in order)."""
     P, pvec = model.symbolic_params()
     lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
-    nom = ca.SX.sym("nom", DIRECTIONS)
+    nom = ca.SX.sym("nom", len(DIRECTIONS))
+    nd = len(dirs)
     z = ca.SX.sym("z", 2)
-    S = ca.SX.sym("S", 2, DIRECTIONS)
+    S = ca.SX.sym("S", 2, nd)
     F = model.force_power(P, z[0], z[1], lam, xl) if phase == "power" else \
         model.force_return(P, z[0], z[1], lam)
     f = ca.vertcat(z[1], F / P.m_s)
-    theta = [lam, getattr(P, free), xl]
+    theta = dict(zip(DIRECTIONS, [lam, getattr(P, free), xl]))
     jz = ca.jacobian(f, z)
-    dS = ca.horzcat(*[jz @ S[:, j] + ca.jacobian(f, theta[j]) * nom[j] for j in range(DIRECTIONS)])
-    n_s = 2 * DIRECTIONS if opts.sensitivities else 0
-    phys = ca.vertcat(z, ca.vec(S))[: 2 + n_s]
-    rhs = ca.vertcat(f, ca.vec(dS))[: 2 + n_s]
+    dS = ca.horzcat(*[jz @ S[:, j] + ca.jacobian(f, theta[d]) * nom[DIRECTIONS.index(d)]
+                      for j, d in enumerate(dirs)]) if nd else ca.SX(2, 0)
+    n_s = 2 * nd
+    phys = ca.vertcat(z, ca.vec(S))
+    rhs = ca.vertcat(f, ca.vec(dS))
     y = ca.SX.sym("y", 2 + n_s)
     unscale = ca.repmat(ca.vertcat(P.x_m, P.x_m / T), 1 + n_s // 2, 1)
     scale = ca.repmat(ca.vertcat(T / P.x_m, T ** 2 / P.x_m), 1 + n_s // 2, 1)
@@ -156,7 +159,7 @@ def _integrators(phase: str, free: str, opts: SimOptions):
     pphys = ca.vertcat(lam, xl, nom, pvec)
     full = ca.Function("rhs", [ca.vertcat(z, ca.vec(S)), pphys],
                        [ca.vertcat(f, ca.vec(dS))])
-    name = f"cycle_{phase}_{free}"
+    name = f"cycle_{phase}_{free}_s{''.join(d[0] for d in dirs)}"
     return (ca.integrator(name, "cvodes", dae, 0.0, grid, cv),
             ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv), grid, full)
 
@@ -203,7 +206,8 @@ class _Phase:
     def __init__(self, run: "_CycleSim", phase: str):
         self.c, self.phase = run, phase
         self.sign = 1.0 if phase == "power" else -1.0
-        self.I, self.I_end, self.frac, self.rhs = _integrators(phase, run.free, run.opts)
+        self.I, self.I_end, self.frac, self.rhs = _integrators(phase, run.free, run.dirs,
+                                                               run.opts)
 
     def accel(self, x, v):
         c = self.c
@@ -306,8 +310,9 @@ class _Phase:
 
 class _CycleSim:
     def __init__(self, p: EngineParams, lam: float, x_l: float, free: str, opts: SimOptions,
-                 nom):
+                 nom, dirs: tuple):
         self.p, self.lam, self.x_l, self.free, self.opts = p, lam, x_l, free, opts
+        self.dirs = dirs
         self.pv = list(p.resolved().values())
         self.nom = [float(v) for v in nom]
         self.calls = 0
@@ -316,14 +321,38 @@ class _CycleSim:
         self.x_head_l = -p.x_m * (1.0 - HEAD_GAP)
 
 
-def _t_estimate(p: EngineParams, F0: float, span: float) -> float:
-    """A rough stroke time, s: the half period of a spring of stiffness ``2 F0 / span``."""
-    return math.pi * math.sqrt(p.m_s * span / (2.0 * abs(F0)))
+def _t_estimate(force, m_s: float, x0: float, x_end: float) -> float:
+    """A rough time from rest at ``x0`` to the turn, s (damping ignored), for the first
+    chunk's horizon: the work ``W`` of ``force(x)`` (at v = 0) by the trapezoid rule on a
+    grid dense near the head ``x_end``, its first root ``x_e``, then ``t = int dx / v``
+    with ``v = sqrt(2 W / m_s)`` after a cosine substitution that removes the ``1/sqrt``
+    ends. The answer does not depend on it, only the cost; nan if no root is found.
+    """
+    u = np.linspace(0.0, 1.0, 257)
+    x = x0 + (x_end - x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
+    f = np.asarray(force(x), dtype=float) * math.copysign(1.0, x_end - x0)
+    w = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.abs(np.diff(x)))))
+    j = int(np.argmax(w[1:] <= 0)) + 1
+    if not w[j] <= 0:
+        return math.nan
+    xi = np.abs(x - x0)
+    xi_e = xi[j - 1] + (xi[j] - xi[j - 1]) * w[j - 1] / (w[j - 1] - w[j])
+    th = (np.arange(32) + 0.5) * math.pi / 32
+    ws = np.maximum(np.interp(xi_e * (1 - np.cos(th)) / 2, xi, w), 1e-300)
+    return float(np.sum(xi_e / 2 * np.sin(th) / np.sqrt(2 * ws / m_s)) * math.pi / 32)
+
+
+def _horizon(force, p: EngineParams, x0: float, x_end: float, f0: float) -> float:
+    t = _t_estimate(force, p.m_s, x0, x_end)
+    if not (math.isfinite(t) and t > 0):      # the half period of a spring 2 f0 / span
+        t = math.pi * math.sqrt(p.m_s * abs(x_end - x0) / (2.0 * abs(f0)))
+    return 1.15 * t
 
 
 def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
                    free: str = "c_e", options: SimOptions | None = None,
-                   t_guess: tuple[float, float] | None = None) -> CycleRun:
+                   t_guess: tuple[float, float] | None = None,
+                   directions: tuple = DIRECTIONS) -> CycleRun:
     """Integrate one cycle from rest at ``x_l``: heat release, power stroke to ``x_r``,
     scavenging, return stroke to ``x_l_next``.
 
@@ -342,6 +371,9 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     t_guess : (float, float), optional
         Expected durations of the two strokes, s (e.g. from a nearby cycle);
         any positive values give the same answer, only the cost differs.
+    directions : tuple of str
+        The sensitivities to integrate, a subset of ``("lam", "free", "x_l")``;
+        the others are nan in ``dx_r``, ``dx_l_next`` (fewer cost less).
 
     Returns
     -------
@@ -364,8 +396,9 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     if free not in FREE_KEYS:
         raise ParameterError("free", free, f"must be one of {', '.join(FREE_KEYS)}")
     opts = options or SimOptions()
+    dirs = tuple(d for d in DIRECTIONS if d in directions) if opts.sensitivities else ()
     nom = (lam, abs(getattr(p, free)) or 1.0, p.x_m)
-    c = _CycleSim(p, lam, x_l, free, opts, nom)
+    c = _CycleSim(p, lam, x_l, free, opts, nom, dirs)
     A = p.area
     gas = lambda x: float(A * model.pressure_left(p, x) - lam ** 2 * A * model.pressure_kick(p, x))
     F0 = float(model.force_power(p, x_l, 0.0, lam, x_l))
@@ -373,13 +406,14 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
         raise CycleFailure(Cause.STICKS, f"no power stroke: the net force at x_L = {x_l!r} m "
                            f"after the heat release is {F0:.4g} N <= 0 (friction f_f = "
                            f"{p.f_f!r} N holds the piston); lower lam or f_f, or raise q_in")
-    n_s = 2 * DIRECTIONS if opts.sensitivities else 0
+    n_s = 2 * len(dirs)
     w0 = np.zeros(2 + n_s)
     w0[0] = x_l
-    if n_s:
-        w0[2 + 2 * 2] = nom[2]          # dx(0)/dx_l = 1, in units of nom
+    if "x_l" in dirs:
+        w0[2 + 2 * dirs.index("x_l")] = nom[2]      # dx(0)/dx_l = 1, in units of nom
     power, ret = _Phase(c, "power"), _Phase(c, "return")
-    T1 = 1.15 * t_guess[0] if t_guess else _t_estimate(p, F0, kick_head(p) - x_l)
+    T1 = 1.15 * t_guess[0] if t_guess else _horizon(
+        lambda x: model.force_power(p, x, 0.0, lam, x_l), p, x_l, kick_head(p), F0)
     t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
     x_r = w1[0]
     g = gas(x_r)
@@ -390,11 +424,13 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     w2 = np.zeros_like(w1)
     w2[0] = x_r
     w2[2::2] = w1[2::2]               # the return stroke starts at x_R: dx/dtheta = dx_R/dtheta
-    T2 = 1.15 * t_guess[1] if t_guess else _t_estimate(p, g + p.f_f, x_r + p.x_m)
+    T2 = 1.15 * t_guess[1] if t_guess else _horizon(
+        lambda x: model.force_return(p, x, 0.0, lam), p, x_r, -p.x_m, g + p.f_f)
     t2, w3, tr, xr, vr, v2r, vrk = ret.stroke(w2, T2)
-    scale = np.array(nom)
-    dx_r = w1[2::2] / scale if n_s else np.full(DIRECTIONS, math.nan)
-    dx_l = w3[2::2] / scale if n_s else np.full(DIRECTIONS, math.nan)
+    idx = [DIRECTIONS.index(d) for d in dirs]
+    dx_r, dx_l = np.full(len(DIRECTIONS), math.nan), np.full(len(DIRECTIONS), math.nan)
+    dx_r[idx] = w1[2::2] / np.array(nom)[idx]
+    dx_l[idx] = w3[2::2] / np.array(nom)[idx]
     return CycleRun(lam, free, x_l, float(x_r), float(w3[0]), float(t1), float(t2),
                     dx_r, dx_l, v2p, v2r, float(vpk), float(vrk),
                     np.concatenate([tp, t1 + tr[1:]]), np.concatenate([xp, xr[1:]]),

@@ -109,3 +109,13 @@ def test_run_all_quick(tmp_path):
     assert "FAILED" not in stdout
     for check in CHECKS.values():
         check(tmp_path)
+
+
+def test_cycle_quick(tmp_path):
+    """benchmarks/cycle.py (not in run_all yet): both methods agree; the operating point is accurate."""
+    run("cycle.py", tmp_path)
+    d = load(tmp_path, "cycle.json")
+    assert d["all_converged"] and d["operating_accurate"]
+    for runs in d["design"].values():
+        assert runs["scipy"]["ratio"] == pytest.approx(1.0)
+        assert runs["newton"]["c_e_rel_diff_vs_scipy"] <= 1e-9

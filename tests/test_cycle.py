@@ -268,3 +268,17 @@ def test_result_to_dict_is_strict_json():
               "t_power", "t_return", "p_peak_l", "p_peak_r", "compression_ratio_l",
               "compression_ratio_r", "v_peak", "friction_losses", "history", "cause"):
         assert k in d
+
+
+def test_fewer_sensitivity_directions_same_numbers():
+    p = BDC.replace(c_e=20.0, c_f=3.0)
+    full = simulate_cycle(p, 1.4)
+    for dirs in (("x_l",), ("lam", "free"), ()):
+        r = simulate_cycle(p, 1.4, directions=dirs)
+        # the error control sees other states: equal to the integrator's accuracy
+        assert abs(r.x_r - full.x_r) <= 1e-12 and abs(r.x_l_next - full.x_l_next) <= 1e-12
+        for j, d in enumerate(("lam", "free", "x_l")):
+            if d in dirs:
+                assert r.dx_l_next[j] == pytest.approx(full.dx_l_next[j], rel=1e-8)
+            else:
+                assert math.isnan(r.dx_l_next[j])

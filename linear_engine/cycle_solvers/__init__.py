@@ -146,7 +146,10 @@ def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0
     try:
         check_positive("lam", out.lam)
         prob.n_sim += 1
-        run = simulate_cycle(p, out.lam, out.x_l, free=prob.free or "c_e", options=prob.options)
+        # only mu's sensitivity: the answer is re-checked, not differentiated
+        # (the stroke times of the method's last cycle only set the first chunk's horizon)
+        run = simulate_cycle(p, out.lam, out.x_l, free=prob.free or "c_e", options=prob.options,
+                             directions=("x_l",), t_guess=prob.t_guess)
     except CycleFailure as exc:
         cause, failure = cause or exc.cause, failure or f"the re-check failed: {exc.reason}"
     except ParameterError as exc:

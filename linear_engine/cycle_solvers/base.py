@@ -46,13 +46,13 @@ class CycleProblem:
         return self.p.replace(**{self.free: float(value)})
 
     def run(self, lam: float, value: float | None = None, x_l: float | None = None,
-            sensitivities: bool = True) -> CycleRun:
-        """One counted cycle, warm-started from the last one's stroke times."""
-        opts = self.options if sensitivities else dataclasses.replace(self.options,
-                                                                      sensitivities=False)
+            directions: tuple = ()) -> CycleRun:
+        """One counted cycle with the sensitivities ``directions`` (see ``simulate_cycle``),
+        warm-started from the last one's stroke times."""
         self.n_sim += 1
         r = simulate_cycle(self.params(value), lam, self.x_l if x_l is None else x_l,
-                           free=self.free or "c_e", options=opts, t_guess=self.t_guess)
+                           free=self.free or "c_e", options=self.options, t_guess=self.t_guess,
+                           directions=directions)
         self.t_guess = (r.t_power, r.t_return)
         return r
 

@@ -31,7 +31,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                disable=None if progress is None else not progress)
     try:
         for n in range(1, max_cycles + 1):
-            run, err = try_run(prob, lam, None, x, sensitivities=False)
+            run, err = try_run(prob, lam, None, x)       # no sensitivities
             record(history, lam, None, run, x)
             bar.update(1)
             if err:

@@ -22,6 +22,8 @@ from .base import CycleOutcome, CycleProblem, max_abs, record, try_run
 _MAX_HALVINGS = 10
 #: Successive steps cut short by a bound before the root is declared outside it.
 _MAX_AT_BOUND = 4
+#: The sensitivities each problem's Jacobian needs (fewer directions integrate faster).
+_DESIGN, _OPERATING = ("lam", "free"), ("x_l",)
 
 
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) -> CycleOutcome:
@@ -29,7 +31,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) ->
     p = prob.p
     lam, k = lam0, start
     history: list = []
-    run, err = try_run(prob, lam, k)
+    run, err = try_run(prob, lam, k, directions=_DESIGN)
     record(history, lam, k, run, prob.x_l)
     if err:
         return CycleOutcome(lam, k, prob.x_l, 0, history, f"at the start: {err.reason}", err.cause)
@@ -71,7 +73,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) ->
         best = accepted = None
         for _half in range(_MAX_HALVINGS):
             lt, kt = lam + t * step[0], k + t * step[1]
-            trial, err = try_run(prob, lt, kt)
+            trial, err = try_run(prob, lt, kt, directions=_DESIGN)
             record(history, lt, kt, trial, prob.x_l)
             if trial is not None:
                 rt = np.array([trial.x_r - prob.x_r, trial.x_l_next - prob.x_l])
@@ -104,7 +106,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     p = prob.p
     x = x_l0
     history: list = []
-    run, err = try_run(prob, lam, None, x)
+    run, err = try_run(prob, lam, None, x, directions=_OPERATING)
     record(history, lam, None, run, x)
     if err:
         return CycleOutcome(lam, None, x, 0, history, f"at the start: {err.reason}", err.cause)
@@ -127,7 +129,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
         best = None
         for _half in range(_MAX_HALVINGS):
             xt = x + t * step
-            trial, err = try_run(prob, lam, None, xt)
+            trial, err = try_run(prob, lam, None, xt, directions=_OPERATING)
             record(history, lam, None, trial, xt)
             if trial is not None:
                 gt = trial.x_l_next - xt
