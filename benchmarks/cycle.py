@@ -110,7 +110,6 @@ def main(argv=None) -> int:
     head = ("case", "method", "lam", "c_e N s/m", "|dlam| vs scipy", "|dc_e|/c_e", "iter",
             "n_sim", "median ms", "ratio")
     rows = [head]
-    ok_design = True
     for case, runs in design.items():
         for meth, r in runs.items():
             rows.append((case, meth, f"{r['lam']:.12f}", f"{r['c_e']:.10f}",
@@ -118,8 +117,6 @@ def main(argv=None) -> int:
                          str(r["iterations"]), str(r["n_sim"]), f"{r['median_s'] * 1e3:.1f}",
                          f"{r['ratio']:.3f} [{r['ratio_round_min']:.3f}-"
                          f"{r['ratio_round_max']:.3f}]"))
-            ok_design &= r["converged"]
-        ok_design &= runs["newton"]["ratio"] <= TARGET_DESIGN
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
@@ -145,8 +142,8 @@ def main(argv=None) -> int:
         "tol": TOL, "accuracy": ACCURACY, "design": design, "operating_point": op,
         "targets": {"design_newton_over_scipy": TARGET_DESIGN, "worst_design_ratio": worst,
                     "operating_march_over_newton": TARGET_OPERATING, "speedup": speedup},
-        "all_converged": bool(ok_design or all(r["converged"] for runs in design.values()
-                                               for r in runs.values())),
+        "all_converged": bool(all(r["converged"] for runs in design.values()
+                                  for r in runs.values())),
         "operating_accurate": accurate})
     print(f"wrote {path}")
     return 0
