@@ -63,7 +63,7 @@ def bench_design(cases: dict, repeats: int) -> dict:
     out = {}
     for name, (p, x_l, x_r) in cases.items():
         tasks = {m: functools.partial(le.solve_cycle, p, x_l=x_l, x_r=x_r, method=m, tol=TOL)
-                 for m in ("scipy", "newton")}
+                 for m in ("scipy",) + tuple(k for k in le.CYCLE_METHODS if k != "scipy")}
         res = {m: f() for m, f in tasks.items()}
         times = round_robin(tasks, repeats, warmup=1)
         base = times["scipy"]

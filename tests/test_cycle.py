@@ -107,7 +107,8 @@ STARTS = [dict(), dict(lam0=1.3, start=45.0)]
 
 @pytest.mark.parametrize("start", range(len(STARTS)))
 @pytest.mark.parametrize("name", list(CASES))
-@pytest.mark.parametrize("method", ["newton", pytest.param("scipy", marks=pytest.mark.slow)])
+@pytest.mark.parametrize("method", ["newton", "ipopt", "shooting",
+                                    pytest.param("scipy", marks=pytest.mark.slow)])
 def test_design_against_independent_check(name, method, start):
     p, x_l, x_r = CASES[name]
     r = le.solve_cycle(p, x_l=x_l, x_r=x_r, method=method, tol=TOL, **STARTS[start])
@@ -167,14 +168,15 @@ def test_mu_against_march_and_central_differences():
     assert nw.stable and nw.problem == "operating_point" and nw.free is None
 
 
-@pytest.mark.slow
-def test_operating_point_scipy_agrees():
+@pytest.mark.parametrize("method", ["newton", "ipopt", "shooting",
+                                    pytest.param("scipy", marks=pytest.mark.slow)])
+def test_operating_point_methods_agree(method):
     d = le.solve_cycle(EQ3.replace(f_f=20.0), tol=TOL)
     p = EQ3.replace(f_f=20.0, c_e=d.free_value)
-    a = le.operating_point(p, d.lam, x_l0=d.x_l - 5e-4, tol=1e-12)
-    b = le.operating_point(p, d.lam, x_l0=d.x_l - 5e-4, method="scipy", tol=1e-12)
-    assert a.converged and b.converged
-    assert abs(a.x_l - d.x_l) <= 1e-11 and abs(b.x_l - d.x_l) <= 1e-11
+    a = le.operating_point(p, d.lam, x_l0=d.x_l - 5e-4, tol=1e-12, method=method)
+    assert a.converged, a.message
+    assert abs(a.x_l - d.x_l) <= 1e-11 and a.mu == pytest.approx(d.mu, rel=1e-8)
+    check_invariant(p, a)
 
 
 def test_sensitivities_against_central_differences():

@@ -27,9 +27,10 @@ __all__ = ["solve_cycle", "operating_point", "CYCLE_METHODS", "OPERATING_METHODS
            "DEFAULT_CYCLE_TOL"]
 
 #: Methods of the design problem, and of the operating point.
-CYCLE_METHODS = ("newton", "scipy")
-OPERATING_METHODS = ("newton", "scipy", "march")
-_MODULES = {"newton": "newton", "scipy": "scipy_baseline", "march": "march"}
+CYCLE_METHODS = ("newton", "ipopt", "shooting", "scipy")
+OPERATING_METHODS = ("newton", "ipopt", "shooting", "scipy", "march")
+_MODULES = {"newton": "newton", "ipopt": "ipopt", "shooting": "shooting",
+            "scipy": "scipy_baseline", "march": "march"}
 
 #: Default tolerance on the residuals (turning points), m.
 DEFAULT_CYCLE_TOL = 1e-10
@@ -259,7 +260,7 @@ def solve_cycle(p: EngineParams, free: str = "c_e", x_l: float | None = None,
     if start is not None:
         check_positive("start", start)
     for key in method_options:
-        if key != "max_iter" or method != "newton":
+        if key != "max_iter" or method not in ("newton", "ipopt", "shooting"):
             raise ParameterError(key, method_options[key],
                                  f"unknown option of method {method!r}")
     if "max_iter" in method_options:
@@ -301,7 +302,8 @@ def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,
     check_positive("lam", lam)
     x_l0 = _check_x("x_l0", -p.x_s if x_l0 is None else x_l0, p)
     check_positive("tol", tol)
-    allowed = {"newton": ("max_iter",), "march": ("max_cycles", "progress"), "scipy": ()}[method]
+    allowed = {"newton": ("max_iter",), "shooting": ("max_iter",), "ipopt": ("max_iter",),
+               "march": ("max_cycles", "progress"), "scipy": ()}[method]
     for key, value in method_options.items():
         if key not in allowed:
             raise ParameterError(key, value, f"unknown option of method {method!r}")

@@ -4,6 +4,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import casadi as ca
 import numpy as np
 
 from ..cycle import CycleFailure, CycleIterate, CycleRun, simulate_cycle
@@ -38,6 +39,7 @@ class CycleProblem:
     options: SimOptions
     n_sim: int = 0
     t_guess: tuple | None = None
+    lam: float = math.nan       # the operating point's lam (for methods that need it)
 
     def params(self, value: float | None) -> EngineParams:
         """``p`` with the free key set to ``value`` (validated)."""
@@ -90,3 +92,93 @@ def try_run(prob: CycleProblem, *args, **kw) -> tuple[CycleRun | None, CycleFail
 
 def max_abs(r) -> float:
     return float(np.max(np.abs(r)))
+
+
+class _CycleEval:
+    """``(x_R, x_L')`` and their Jacobian in ``(lam, free key)`` from one counted cycle
+    with sensitivities, memoized on the last point; a failed cycle gives nan (kept in
+    ``errors``) so that a CasADi solver backs off instead of raising through C++."""
+
+    def __init__(self, prob: CycleProblem):
+        self.prob, self.key, self.run, self.errors = prob, None, None, []
+        self.history: list = []
+
+    def __call__(self, u) -> CycleRun | None:
+        key = (float(u[0]), float(u[1]))
+        if key != self.key:
+            self.key = key
+            self.run, err = try_run(self.prob, key[0], key[1], directions=("lam", "free"))
+            record(self.history, key[0], key[1], self.run, self.prob.x_l)
+            if err:
+                self.errors.append(err)
+        return self.run
+
+    def value(self, u) -> np.ndarray:
+        r = self(u)
+        return np.array([r.x_r, r.x_l_next]) if r else np.full(2, math.nan)
+
+    def jacobian(self, u) -> np.ndarray:
+        r = self(u)
+        return np.array([r.dx_r[:2], r.dx_l_next[:2]]) if r else np.full((2, 2), math.nan)
+
+
+class _CycleJacobian(ca.Callback):
+    def __init__(self, name, ev: _CycleEval, opts):
+        ca.Callback.__init__(self)
+        self.ev = ev
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2            # u, and the nominal output
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(2, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(2, 2)
+
+    def eval(self, arg):
+        return [self.ev.jacobian(np.array(arg[0]).ravel())]
+
+
+class _CycleCallback(ca.Callback):
+    def __init__(self, name, ev: _CycleEval, opts):
+        ca.Callback.__init__(self)
+        self.ev = ev
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 1
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(2, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(2, 1)
+
+    def eval(self, arg):
+        return [self.ev.value(np.array(arg[0]).ravel())]
+
+    def has_jacobian(self):
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jac = _CycleJacobian(name, self.ev, opts)     # keep it alive with self
+        return self._jac
+
+
+def cycle_function(prob: CycleProblem) -> ca.Function:
+    """The design problem's cycle ``(lam, k) -> (x_R, x_L')`` (m) as a CasADi Function
+    with its Jacobian from the forward sensitivities (one cycle for both), to embed in
+    ``nlpsol`` or ``rootfinder``. No second derivatives: use a quasi-Newton Hessian.
+    The evaluator is ``.ev`` (its ``history`` and ``errors``)."""
+    ev = _CycleEval(prob)
+    f = _CycleCallback("cycle", ev, {"enable_fd": False})
+    f.ev = ev
+    return f
