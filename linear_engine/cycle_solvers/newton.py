@@ -26,6 +26,14 @@ _MAX_AT_BOUND = 4
 _DESIGN, _OPERATING = ("lam", "free"), ("x_l",)
 
 
+def _last_step(norm: float, prev: float, tol: float) -> bool:
+    """Whether the full Newton step from a residual ``norm`` (previous ``prev``) is
+    the last: in the quadratic regime the next residual is about ``norm^3 / prev^2``;
+    when that is far below ``tol`` the step is taken without simulating its cycle,
+    which the dispatcher's re-check simulates anyway (and judges)."""
+    return math.isfinite(prev) and norm < 0.1 * prev and norm ** 3 <= 0.1 * tol * prev ** 2
+
+
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) -> CycleOutcome:
     """Solve the design problem from ``(lam0, start)``."""
     p = prob.p
@@ -36,6 +44,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) ->
     if err:
         return CycleOutcome(lam, k, prob.x_l, 0, history, f"at the start: {err.reason}", err.cause)
     at_bound = {"lam": 0, "key": 0}
+    prev = math.nan
     for it in range(1, max_iter + 1):
         r = np.array([run.x_r - prob.x_r, run.x_l_next - prob.x_l])
         if max_abs(r) <= prob.tol:
@@ -70,6 +79,11 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) ->
                                 f"lam is driven to its bound ([{p.lam_min}, {p.lam_max}]): no "
                                 "periodic orbit inside the bounds", Cause.NO_PERIODIC_ORBIT)
         norm = np.linalg.norm(r / p.x_s)
+        if t == 1.0 and _last_step(norm, prev, prob.tol / p.x_s):
+            lam, k = lam + step[0], k + step[1]
+            record(history, lam, k, None, prob.x_l)
+            return CycleOutcome(lam, k, prob.x_l, it, history, info={"last_step_unevaluated": True})
+        prev = norm
         best = accepted = None
         for _half in range(_MAX_HALVINGS):
             lt, kt = lam + t * step[0], k + t * step[1]
@@ -105,6 +119,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     """Find ``x_L`` with ``x_L' = x_L`` at fixed ``lam`` and keys, from ``x_l0``."""
     p = prob.p
     x = x_l0
+    prev = math.nan
     history: list = []
     run, err = try_run(prob, lam, None, x, directions=_OPERATING)
     record(history, lam, None, run, x)
@@ -126,6 +141,11 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
             t = (lo - x) / step
         elif x + step > hi:
             t = (hi - x) / step
+        if t == 1.0 and _last_step(abs(g), prev, prob.tol):
+            record(history, lam, None, None, x + step)
+            return CycleOutcome(lam, None, x + step, it, history, info={"mu": run.mu,
+                                "last_step_unevaluated": True})
+        prev = abs(g)
         best = None
         for _half in range(_MAX_HALVINGS):
             xt = x + t * step
