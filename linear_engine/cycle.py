@@ -29,7 +29,7 @@ from . import model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
-from .stroke import SimOptions
+from .stroke import SimOptions, _hermite_root      # the stroke's bracketed root of a cubic
 
 __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
 
@@ -167,22 +167,6 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
 def _hermite(h, v0, a0, v1, a1):
     """Coefficients (c3, c2, c1, c0) of the cubic Hermite interpolant of v on s in [0, 1]."""
     return (2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1), h * a0, v0)
-
-
-def _hermite_root(h, v0, a0, v1, a1):
-    """Root in (0, h) of the Hermite interpolant of v (v0 > 0 >= v1)."""
-    c3, c2, c1, c0 = _hermite(h, v0, a0, v1, a1)
-    lo, hi, s = 0.0, 1.0, v0 / (v0 - v1)
-    for _ in range(60):
-        fs = ((c3 * s + c2) * s + c1) * s + c0
-        lo, hi = (s, hi) if fs > 0 else (lo, s)
-        df = (3 * c3 * s + 2 * c2) * s + c1
-        step = s - fs / df if df != 0 else -1.0
-        s_new = step if lo < step < hi else 0.5 * (lo + hi)
-        if abs(s_new - s) <= 1e-15:
-            break
-        s = s_new
-    return s * h
 
 
 def _peak(t, v, a) -> float:

@@ -122,54 +122,35 @@ class _CycleEval:
         return np.array([r.dx_r[:2], r.dx_l_next[:2]]) if r else np.full((2, 2), math.nan)
 
 
-class _CycleJacobian(ca.Callback):
-    def __init__(self, name, ev: _CycleEval, opts):
+class Callback(ca.Callback):
+    """A CasADi Function of dense column inputs backed by Python: ``f(u) -> ndarray``,
+    with the Jacobian ``jac(u)`` (itself such a Function of ``(u, nominal output)``)."""
+
+    def __init__(self, name: str, f, n_in: int, n_out: int, jac=None, extra_in: bool = False):
         ca.Callback.__init__(self)
-        self.ev = ev
-        self.construct(name, opts)
+        self.f, self.jac, self.n, self.m, self.extra = f, jac, n_in, n_out, extra_in
+        self.construct(name, {"enable_fd": False})
 
     def get_n_in(self):
-        return 2            # u, and the nominal output
+        return 2 if self.extra else 1
 
     def get_n_out(self):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(2, 1)
+        return ca.Sparsity.dense(self.n if i == 0 else self.m, 1)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(2, 2)
+        return ca.Sparsity.dense(self.m, self.n if self.extra else 1)
 
     def eval(self, arg):
-        return [self.ev.jacobian(np.array(arg[0]).ravel())]
-
-
-class _CycleCallback(ca.Callback):
-    def __init__(self, name, ev: _CycleEval, opts):
-        ca.Callback.__init__(self)
-        self.ev = ev
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(2, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(2, 1)
-
-    def eval(self, arg):
-        return [self.ev.value(np.array(arg[0]).ravel())]
+        return [self.f(np.array(arg[0]).ravel())]
 
     def has_jacobian(self):
-        return True
+        return self.jac is not None
 
     def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _CycleJacobian(name, self.ev, opts)     # keep it alive with self
+        self._jac = Callback(name, self.jac, self.n, self.m, extra_in=True)   # kept alive
         return self._jac
 
 
@@ -179,6 +160,6 @@ def cycle_function(prob: CycleProblem) -> ca.Function:
     ``nlpsol`` or ``rootfinder``. No second derivatives: use a quasi-Newton Hessian.
     The evaluator is ``.ev`` (its ``history`` and ``errors``)."""
     ev = _CycleEval(prob)
-    f = _CycleCallback("cycle", ev, {"enable_fd": False})
+    f = Callback("cycle", ev.value, 2, 2, jac=ev.jacobian)
     f.ev = ev
     return f

@@ -18,7 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem, cycle_function
+from .base import Callback, CycleOutcome, CycleProblem, cycle_function, record, try_run
 
 
 def _solver(prob: CycleProblem, g, x, max_iter: int):
@@ -65,7 +65,6 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
 
 def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                     max_iter: int = 50) -> CycleOutcome:
-    from .base import record, try_run
     p = prob.p
     history, errors, memo = [], [], {}
 
@@ -78,32 +77,15 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                 errors.append(err)
         return memo["run"]
 
-    class G(ca.Callback):
-        def __init__(self, name, jac=False):
-            ca.Callback.__init__(self)
-            self.jac = jac
-            self.construct(name, {"enable_fd": False})
+    def drift(u):
+        r = run(float(u[0]) * p.x_m)
+        return math.nan if r is None else (r.x_l_next - r.x_l) / p.x_m
 
-        def get_n_in(self):
-            return 2 if self.jac else 1
+    def slope(u):
+        r = run(float(u[0]) * p.x_m)
+        return math.nan if r is None else r.mu - 1.0
 
-        def get_n_out(self):
-            return 1
-
-        def eval(self, arg):
-            r = run(float(arg[0]) * p.x_m)
-            if r is None:
-                return [math.nan]
-            return [r.mu - 1.0] if self.jac else [(r.x_l_next - r.x_l) / p.x_m]
-
-        def has_jacobian(self):
-            return not self.jac
-
-        def get_jacobian(self, name, inames, onames, opts):
-            self._j = G(name, jac=True)
-            return self._j
-
-    g_fun = G("return_map")
+    g_fun = Callback("return_map", drift, 1, 1, jac=slope)
     x = ca.MX.sym("x")
     solver = _solver(prob, g_fun(x), x, max_iter)
     sol = solver(x0=x_l0 / p.x_m, lbx=-1.0 + 1e-6, ubx=1.0, lbg=0.0, ubg=0.0)
