@@ -326,6 +326,34 @@ def _t_estimate(force, m_s: float, x0: float, x_end: float) -> float:
     return float(np.sum(xi_e / 2 * np.sin(th) / np.sqrt(2 * ws / m_s)) * math.pi / 32)
 
 
+def _check_damping(force, p: EngineParams, x0: float, x_end: float, phase: str) -> None:
+    """Raise ``CycleFailure(OVERDAMPED)`` when ``c_e + c_f`` overdamps the stroke: at
+    the rest point ``x_eq`` of ``force(x)`` (v = 0) ahead of the start, linearized,
+    ``m_s e'' + c e' + k e = 0`` has no oscillation for ``c >= 2 sqrt(k m_s)``, so the
+    piston creeps to ``x_eq`` and never turns (CVODES would work for minutes)."""
+    c = p.c_e + p.c_f
+    if c <= 0:
+        return
+    u = np.linspace(0.0, 1.0, 257)[1:]
+    x = x0 + (x_end - x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)   # short of the head
+    f = np.asarray(force(x), dtype=float) * math.copysign(1.0, x_end - x0)
+    j = int(np.argmax(f <= 0))
+    if not f[j] <= 0:
+        return
+    lo, hi = (x[j - 1] if j else x0), x[j]
+    for _ in range(60):                 # bisection on the sign of the force
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if float(force(mid)) * (x_end - x0) > 0 else (lo, mid)
+    x_eq, h = 0.5 * (lo + hi), 1e-6 * abs(x_end - x0)
+    k = -(float(force(x_eq + h)) - float(force(x_eq - h))) / (2 * h)
+    c_crit = 2.0 * math.sqrt(max(k, 0.0) * p.m_s)
+    if c >= c_crit:
+        raise CycleFailure(Cause.OVERDAMPED, f"the {phase} stroke has no turning point: "
+                           f"c_e + c_f = {c:.6g} N s/m overdamps it (critical 2 sqrt(k m_s) = "
+                           f"{c_crit:.4g} N s/m at its rest point x = {x_eq:.6g} m, where it "
+                           "creeps to rest); lower c_e or c_f, or raise m_s")
+
+
 def _horizon(force, p: EngineParams, x0: float, x_end: float, f0: float) -> float:
     t = _t_estimate(force, p.m_s, x0, x_end)
     if not (math.isfinite(t) and t > 0):      # the half period of a spring 2 f0 / span
@@ -396,8 +424,9 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     if "x_l" in dirs:
         w0[2 + 2 * dirs.index("x_l")] = nom[2]      # dx(0)/dx_l = 1, in units of nom
     power, ret = _Phase(c, "power"), _Phase(c, "return")
-    T1 = 1.15 * t_guess[0] if t_guess else _horizon(
-        lambda x: model.force_power(p, x, 0.0, lam, x_l), p, x_l, kick_head(p), F0)
+    f_power = lambda x: model.force_power(p, x, 0.0, lam, x_l)
+    _check_damping(f_power, p, x_l, kick_head(p), "power")
+    T1 = 1.15 * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
     t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
     x_r = w1[0]
     g = gas(x_r)
@@ -408,8 +437,9 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     w2 = np.zeros_like(w1)
     w2[0] = x_r
     w2[2::2] = w1[2::2]               # the return stroke starts at x_R: dx/dtheta = dx_R/dtheta
-    T2 = 1.15 * t_guess[1] if t_guess else _horizon(
-        lambda x: model.force_return(p, x, 0.0, lam), p, x_r, -p.x_m, g + p.f_f)
+    f_return = lambda x: model.force_return(p, x, 0.0, lam)
+    _check_damping(f_return, p, x_r, -p.x_m, "return")
+    T2 = 1.15 * t_guess[1] if t_guess else _horizon(f_return, p, x_r, -p.x_m, g + p.f_f)
     t2, w3, tr, xr, vr, v2r, vrk = ret.stroke(w2, T2)
     idx = [DIRECTIONS.index(d) for d in dirs]
     dx_r, dx_l = np.full(len(DIRECTIONS), math.nan), np.full(len(DIRECTIONS), math.nan)

@@ -200,10 +200,18 @@ def test_no_periodic_orbit_losses_exceed_heat():
     assert r.cause in r.message
 
 
-def test_no_periodic_orbit_lam_bound():
-    r = le.solve_cycle(EQ3.replace(lam_max=0.9), tol=1e-10)
+@pytest.mark.parametrize("method", ["newton", "ipopt", "shooting",
+                                    pytest.param("scipy", marks=pytest.mark.slow)])
+def test_no_periodic_orbit_lam_bound(method):
+    # the orbit exists at lam = 0.98, outside [lam_min, lam_max]: never reported as converged
+    r = le.solve_cycle(EQ3.replace(lam_max=0.9), tol=1e-10, method=method)
     assert not r.converged and r.cause == Cause.NO_PERIODIC_ORBIT.value
-    assert "lam_max" in r.message or "lam" in r.message
+    assert "lam" in r.message
+
+
+def test_overdamped_is_reported_fast():
+    r = le.solve_cycle(EQ3, start=1e5)
+    assert not r.converged and r.cause == Cause.OVERDAMPED.value and r.time_s < 5
 
 
 def test_sticks_is_its_own_failure():

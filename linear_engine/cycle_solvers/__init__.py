@@ -163,6 +163,11 @@ def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0
     else:
         residual = (math.nan,) * (2 if problem == "design" else 1)
     converged = run is not None and max(abs(r) for r in residual) <= prob.tol
+    if converged and problem == "design" and not p.lam_min <= out.lam <= p.lam_max:
+        # a periodic orbit, but outside the bounds the problem states
+        converged, cause = False, Cause.NO_PERIODIC_ORBIT
+        failure = (f"the method found a periodic orbit at lam = {out.lam!r}, outside "
+                   f"[lam_min, lam_max] = [{p.lam_min!r}, {p.lam_max!r}]")
     if converged:
         cause = Cause.CONVERGED
         message = ("converged: |x_R - x_R_target| and |x_L' - x_L| <= tol" if problem == "design"

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 
 from ..cycle import CycleFailure, CycleIterate, CycleRun, simulate_cycle
-from ..params import EngineParams
+from ..params import EngineParams, ParameterError
 from ..results import Cause
 from ..stroke import SimOptions
 
@@ -88,6 +88,8 @@ def try_run(prob: CycleProblem, *args, **kw) -> tuple[CycleRun | None, CycleFail
         return prob.run(*args, **kw), None
     except CycleFailure as exc:
         return None, exc
+    except ParameterError as exc:       # a trial value that breaks a key's rule
+        return None, CycleFailure(Cause.FREE_KEY_OUT_OF_BOUNDS, f"a trial point is invalid: {exc}")
 
 
 def max_abs(r) -> float:

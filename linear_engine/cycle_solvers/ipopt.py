@@ -25,6 +25,8 @@ def _solver(prob: CycleProblem, g, x, max_iter: int):
     rtol = 0.1 * prob.tol / prob.p.x_s
     ip = {"print_level": 0, "sb": "yes", "max_iter": max_iter,
           "hessian_approximation": "limited-memory", "nlp_scaling_method": "none",
+          # keep the free key on its rule (k >= 0): no evaluation beyond the bounds
+          "bound_relax_factor": 0.0,
           "tol": rtol, "constr_viol_tol": rtol, "acceptable_constr_viol_tol": rtol}
     return ca.nlpsol("cycle_ipopt", "ipopt", {"x": x, "f": ca.MX(0), "g": g},
                      {"ipopt": ip, "print_time": False, "error_on_fail": False,
@@ -57,8 +59,9 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
         failure += f"; first failed cycle: {f.ev.errors[0].reason}"
         cause = f.ev.errors[0].cause
     elif failure:
+        at_lam_bound = min(abs(lam - p.lam_min), abs(lam - p.lam_max)) <= 1e-6 * lam
         cause = Cause.FREE_KEY_OUT_OF_BOUNDS if k <= 1e-6 * start else \
-            Cause.NO_PERIODIC_ORBIT if lam in (p.lam_min, p.lam_max) else Cause.SOLVER_FAILURE
+            Cause.NO_PERIODIC_ORBIT if at_lam_bound else Cause.SOLVER_FAILURE
     return CycleOutcome(lam, k, prob.x_l, iters, f.ev.history, failure, cause,
                         info={"ipopt_iter_count": iters})
 

@@ -13,7 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from ..cycle import CycleIterate
+from ..cycle import CycleFailure, CycleIterate, _check_damping
 from ..params import EngineParams, kick_head, kick_index
 from ..results import Cause
 from .base import CycleOutcome, CycleProblem
@@ -60,9 +60,12 @@ def cycle(p: EngineParams, lam: float, x_l: float) -> tuple[float, float]:
     if power(0, [x_l, 0.0])[1] <= 0:
         raise _Failed("no power stroke")
     span = 1e3 * math.sqrt(p.m_s * p.x_m / (p.area * p.p_r))
+    # an overdamped stroke creeps for minutes of DOP853 steps: refuse it first
+    _check_damping(lambda x: power(0, [x, 0.0])[1] * p.m_s, p, x_l, kick_head(p), "power")
     x_r, _ = _turn(power, x_l, 1.0, span)
     if back(0, [x_r, 0.0])[1] >= 0:
         raise _Failed("sticks at x_R")
+    _check_damping(lambda x: back(0, [x, 0.0])[1] * p.m_s, p, x_r, -p.x_m, "return")
     x_next, _ = _turn(back, x_r, -1.0, span)
     return x_r, x_next
 
@@ -75,7 +78,7 @@ def _solve(fun, u0, prob):
         prob.n_sim += 1
         try:
             return fun(u)
-        except (_Failed, ValueError, ZeroDivisionError, OverflowError) as exc:
+        except (_Failed, CycleFailure, ValueError, ZeroDivisionError, OverflowError) as exc:
             counted.last = str(exc)
             return np.full(len(u0), 1e3)       # hybr backs off from a failed point
     counted.last = None
@@ -98,7 +101,7 @@ def design(prob: CycleProblem, lam0: float, start: float) -> CycleOutcome:
         return fun(u)
     sol, last = _solve(fun_checked, np.array([1.0, 1.0]), prob)
     lam, k = float(sol.x[0] * lam0), float(sol.x[1] * start)
-    failure = None if sol.success else f"scipy.optimize.root: {sol.message}" + \
+    failure = None if sol.success else f"scipy.optimize.root: {' '.join(sol.message.split())}" + \
         (f" (last failed cycle: {last})" if last else "")
     return CycleOutcome(lam, k, prob.x_l, int(sol.nfev), hist, failure,
                         None if sol.success else Cause.SOLVER_FAILURE,
@@ -115,7 +118,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float) -> CycleOutcome
         hist.append(CycleIterate(float(lam), None, float(x), x_r, x_n))
         return np.array([(x_n - x) / s])
     sol, last = _solve(fun, np.array([x_l0 / s]), prob)
-    failure = None if sol.success else f"scipy.optimize.root: {sol.message}"
+    failure = None if sol.success else f"scipy.optimize.root: {' '.join(sol.message.split())}"
     return CycleOutcome(lam, None, float(sol.x[0] * s), int(sol.nfev), hist, failure,
                         None if sol.success else Cause.SOLVER_FAILURE,
                         info={"nfev": int(sol.nfev), "status": int(sol.status)})
