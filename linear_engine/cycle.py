@@ -507,8 +507,8 @@ class CycleResult:
     tol : float
         Tolerance on the residuals, m.
     lam0, start : float
-        The starts of ``lam`` and of the free key (``start`` None for an operating point;
-        for an operating point ``start_x_l`` is the start of ``x_l``).
+        The starts of ``lam`` and of the free key (for an operating point ``lam0`` is the
+        given ``lam``, ``start`` is None and ``info["x_l0"]`` the start of ``x_l``).
     t_power, t_return : float
         Durations of the power and return strokes, s.
     frequency : float
