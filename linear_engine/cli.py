@@ -574,7 +574,7 @@ def _cycle_parser(sub, common) -> None:
                     help="newton, ipopt, shooting or scipy; march too with --operating-point "
                          "(default newton)")
     sp.add_argument("--tol", default=None, metavar="T",
-                    help="tolerance on the turning points, m (default 1e-10)")
+                    help="tolerance on the turning points, m (default 1e-12)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write DIR/cycle.<format>: x(t), v(t), phase portrait, p-V")
     format_arg(sp, "format of --plot (default png)")

@@ -32,8 +32,10 @@ OPERATING_METHODS = ("newton", "ipopt", "shooting", "scipy", "march")
 _MODULES = {"newton": "newton", "ipopt": "ipopt", "shooting": "shooting",
             "scipy": "scipy_baseline", "march": "march"}
 
-#: Default tolerance on the residuals (turning points), m.
-DEFAULT_CYCLE_TOL = 1e-10
+#: Default tolerance on the residuals (turning points), m: as for the stroke (``solve``),
+#: about 10x the integrator's accuracy; a looser tol leaves ill-conditioned keys (q_in)
+#: less accurate than lam.
+DEFAULT_CYCLE_TOL = 1e-12
 
 _LOSS_KEYS = ("c_e", "c_f", "f_f")
 
