@@ -292,3 +292,35 @@ def test_fewer_sensitivity_directions_same_numbers():
                 assert r.dx_l_next[j] == pytest.approx(full.dx_l_next[j], rel=1e-8)
             else:
                 assert math.isnan(r.dx_l_next[j])
+
+
+def test_operating_points_several_fixed_points():
+    """Newton from -x_s runs to the left head (no fixed point that way: the drift keeps
+    its sign); from -0.018 m it finds the stable point the march reaches from -x_s."""
+    p = EQ3.replace(f_f=50.0, c_e=60.0)
+    bad = le.operating_point(p, 1.1)
+    assert not bad.converged and bad.cause == Cause.INTO_HEAD.value
+    n = le.operating_point(p, 1.1, x_l0=-0.018, tol=1e-13)
+    m = le.operating_point(p, 1.1, method="march", tol=1e-13, progress=False)
+    assert n.converged and m.converged and n.stable
+    assert abs(n.x_l - m.x_l) <= 4e-13 / (1 - n.mu)
+    x_r, x_n, *_ = ref_cycle(p, 1.1, n.x_l)
+    assert abs(x_n - n.x_l) <= 1e-11 and abs(x_r - n.x_r) <= 1e-11
+    check_invariant(p, n)
+
+
+def test_random_cycles_against_independent_integration():
+    rng = np.random.default_rng(7)
+    for _ in range(6):
+        p = BDC.replace(c_e=float(rng.uniform(0, 40)), c_f=float(rng.uniform(0, 10)),
+                        f_f=float(rng.uniform(0, 40)), x_mr=float(rng.uniform(0.0235, 0.04)),
+                        n_r=float(rng.uniform(1.1, 1.5)), m_s=float(rng.uniform(1, 4)))
+        lam, x_l = float(rng.uniform(1.1, 1.6)), float(rng.uniform(-0.0235, -0.02))
+        try:
+            r = simulate_cycle(p, lam, x_l)
+        except CycleFailure:
+            continue
+        x_r, x_n, v2, period, _ = ref_cycle(p, lam, x_l)
+        assert abs(r.x_r - x_r) <= 1e-11 and abs(r.x_l_next - x_n) <= 1e-11
+        assert r.v2_power + r.v2_return == pytest.approx(v2, rel=1e-9)
+        assert r.t_power + r.t_return == pytest.approx(period, rel=1e-9)

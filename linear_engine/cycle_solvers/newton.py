@@ -22,6 +22,8 @@ from .base import CycleOutcome, CycleProblem, max_abs, record, try_run
 _MAX_HALVINGS = 10
 #: Successive steps cut short by a bound before the root is declared outside it.
 _MAX_AT_BOUND = 4
+#: An operating-point iterate this close to the left head (in units of x_m) ends the search.
+_NEAR_HEAD = 1e-4
 #: The sensitivities each problem's Jacobian needs (fewer directions integrate faster).
 _DESIGN, _OPERATING = ("lam", "free"), ("x_l",)
 
@@ -166,5 +168,11 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                                 f"{abs(g):.3g} m > tol = {prob.tol:g} m",
                                 Cause.TOL_NOT_RESOLVABLE if abs(g) <= 1e-9 else Cause.DIVERGED)
         _, x, run = best
+        if x + p.x_m < _NEAR_HEAD * p.x_m:
+            # the drift shrinks only because the stroke does: no fixed point on this side
+            return CycleOutcome(lam, None, x, it, history, "Newton runs into the left head "
+                                f"(x_L = {x:.9g} m, within {_NEAR_HEAD:g} x_m of -x_m): the drift "
+                                "keeps its sign down to the head, so no operating point lies "
+                                "that way; start nearer x_R (x_l0)", Cause.INTO_HEAD)
     return CycleOutcome(lam, None, x, max_iter, history,
                         f"no convergence in {max_iter} Newton iterations", Cause.MAX_ITERATIONS)
