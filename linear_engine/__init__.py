@@ -11,19 +11,19 @@ The public API lives here::
 """
 from . import reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import Iterate, SolveResult
+from .results import Cause, Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
-from .sweep import SweepTable, parse_grid, read_sweep, sweep
-from .sweep import to_array as sweep_to_array
+from .sweeps import SweepTable, parse_grid, read_sweep, sweep
+from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
 from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
 from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]

@@ -15,12 +15,12 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
-from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import jsonable
+from .io import FORMATS, check_folder, jsonable
+from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError, read_toml
+from .sweeps.store import one_line as _one_line
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
 
@@ -35,10 +35,6 @@ class _Parser(argparse.ArgumentParser):
     def error(self, message: str) -> NoReturn:
         _print_error(message)
         raise SystemExit(EXIT_BAD_INPUT)
-
-
-def _one_line(text: str) -> str:
-    return " ".join(str(text).split("\n")).strip()
 
 
 def _print_error(message: str) -> None:
@@ -84,8 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "format of --plot (default: from the suffix of FILE, else png)", None)
     sp.set_defaults(func=cmd_simulate)
 
-    def solver_args(sp, lam0_help):
-        sp.add_argument("--lam0", default="1.0", metavar="L", help=lam0_help)
+    def solver_args(sp, lam0_help, lam0_default=None):
+        sp.add_argument("--lam0", default=lam0_default, metavar="L", help=lam0_help)
         sp.add_argument("--tol", default=None, metavar="T",
                         help="tolerance on |x_max - x_s|, m (default 1e-12)")
 
@@ -93,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Find the bore scale lam whose stroke turns at x_s.")
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
-    solver_args(sp, "start value of lam (default 1.0)")
+    solver_args(sp, "start value of lam (default 1.0, or the nearer of lam_min, lam_max "
+                    "when 1.0 lies outside them)")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable), "
                                               "e.g. max_iter=20, s0=0.25, n_mesh=80")
@@ -102,7 +99,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("compare", parents=[common], help="every method side by side",
                         description="Run every method from the same lam0 and tabulate them "
                                     "with the closed-form reference.")
-    solver_args(sp, "start value of lam for every method (default 1.0)")
+    solver_args(sp, "start value of lam for every method (default as for solve)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
@@ -119,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
     solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
-                    "start from a neighbour's lam)")
+                    "start from a neighbour's lam)", "1.0")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable)")
     sp.add_argument("--out", required=True, metavar="FILE.csv",
@@ -157,7 +154,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def format_arg(sp, help_text, default="png"):
     """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
-    from .plotting import FORMATS
     sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
 
 
@@ -183,22 +179,22 @@ def split_item(flag: str, item: str, example: str) -> tuple[str, str]:
     return key.strip(), text.strip()
 
 
-def parse_set_items(items: Sequence[str]) -> dict[str, float]:
+def parse_set_items(items: Sequence[str]) -> dict[str, Any]:
     """``["KEY=VALUE", ...]`` -> ``{KEY: float(VALUE)}``; later items win.
+
+    The value of a key that is not a parameter stays text: the library's
+    check of the keys (``EngineParams.replace``) names it with the valid ones.
 
     Raises
     ------
     ParameterError
-        On an item without ``=`` or without a key, an unknown key (the message
-        lists the valid ones) or a value that is not a number.
+        On an item without ``=`` or without a key, or a value that is not a number.
     """
     valid = EngineParams.keys()
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, text = split_item("--set", item, "x_m=0.03")
-        if key not in valid:
-            raise ParameterError(key, text, f"unknown key; valid keys: {', '.join(valid)}")
-        out[key] = parse_float(key, text)
+        out[key] = parse_float(key, text) if key in valid else text
     return out
 
 
@@ -207,38 +203,41 @@ def load_params(args: argparse.Namespace) -> EngineParams:
 
     All ``--set`` items are applied in one ``replace``, so the rules see the
     final set (``--set x_s=0.03 --set x_m=0.04`` works in either order).
+    Where each key that was not set comes from (the preset, the file) is kept
+    in ``args.origins`` for :func:`main`'s error line.
     """
+    changes = parse_set_items(args.set_items)
+    args.origins = {k: f"the preset {args.preset}" for k in EngineParams.keys()}
     p = EngineParams.from_preset(args.preset)
     if args.params is not None:
-        p = EngineParams.from_toml(args.params, base=p)
-    changes = parse_set_items(args.set_items)
+        items = read_toml(args.params)
+        args.origins.update((k, f"the file {args.params}") for k in items)
+        for k in changes:
+            args.origins.pop(k, None)
+        p = EngineParams.from_dict(items, base=p)
+    for k in changes:
+        args.origins.pop(k, None)
     return p.replace(**changes) if changes else p
 
 
+def _with_origin(exc: ParameterError, args: argparse.Namespace) -> str:
+    """The library's error, plus where its value came from when the user did not type it."""
+    origin = getattr(args, "origins", {}).get(exc.key)
+    if origin is None:
+        return str(exc)
+    return (f"{exc} ({exc.key} = {exc.value!r} came from {origin}, not from the command "
+            f"line: set it with --set {exc.key}=VALUE)")
+
+
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """``folder``, created if missing, after checking that a file can be written in it.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``key`` and ``value`` (default: the folder) when the folder
-        cannot be made or written in.
-    """
-    path = Path(folder)
-    where = "" if value is None else f"its folder {str(path)!r} "
-
-    def bad(reason):
-        return ParameterError(key, str(path) if value is None else value,
-                              f"{where}must be a writable folder ({reason})")
-    if path.exists() and not path.is_dir():
-        raise bad("it is a file")
+    """:func:`linear_engine.io.check_folder`, then the folder is created (for writers that
+    do not make it)."""
+    path = check_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=path)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
-        raise bad(exc.strerror or type(exc).__name__) from None
+        raise ParameterError(key, str(folder) if value is None else value,
+                             f"must be a writable folder ({exc.strerror or exc})") from None
     return path
 
 
@@ -263,21 +262,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam = parse_float("lam", args.lam, "must be a finite number > 0")
-    if not math.isfinite(lam) or lam <= 0:
-        raise ParameterError("lam", lam, "must be a finite number > 0")
     plot_file = None
     if args.plot is not None:
-        from .plotting import figure_path
-        plot_file, fmt = figure_path(args.plot, args.fmt)
-        if plot_file.is_dir():
-            raise ParameterError("--plot", args.plot, "must be a file name, not a folder")
-        writable_folder("--plot", plot_file.parent, args.plot)
+        from .io import figure_path
+        try:
+            plot_file, fmt = figure_path(args.plot, args.fmt)
+        except ParameterError as exc:      # the library's rule, under the option's name
+            raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
+                                 exc.value, exc.rule) from None
+        check_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
-        plot_file = stroke_figure(p, s, plot_file, fmt)
+        plot_file = stroke_figure(s, p, plot_file, fmt)
     if args.json:
         doc = s.to_dict()
         if plot_file is not None:
@@ -315,9 +314,11 @@ def sim_options(args: argparse.Namespace):
         raise ParameterError("--sim", " ".join(args.sim_items), str(exc)) from None
 
 
-def _solver_inputs(args) -> tuple[float, float | None]:
-    lam0 = parse_float("lam0", args.lam0, "must be a finite number > 0")
-    tol = None if args.tol is None else parse_float("tol", args.tol, "must be a finite number > 0")
+def _solver_inputs(args) -> tuple[float | None, float | None]:
+    """``--lam0`` and ``--tol`` as numbers (None where not given: the library's defaults)."""
+    rule = "must be a finite number > 0"
+    lam0 = None if args.lam0 is None else parse_float("lam0", args.lam0, rule)
+    tol = None if args.tol is None else parse_float("tol", args.tol, rule)
     return lam0, tol
 
 
@@ -342,6 +343,7 @@ def _parse_options(items: Sequence[str]) -> dict[str, Any]:
 
 def _solve_rows(r, p: EngineParams) -> list[tuple[str, str]]:
     rows = [("method", r.method), ("converged", "yes" if r.converged else "NO"),
+            ("cause", r.cause.value),
             ("lam", f"{r.lam:.12g}"),
             ("kickback bore", f"{r.lam * p.b_l * 1e3:.6g} mm (b_r = lam * b_l)"),
             ("x_max", f"{r.x_max:.12g} m"),
@@ -377,7 +379,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -391,15 +393,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print_json(doc, p)
         return EXIT_OK if c.all_converged else EXIT_FAILED
     ref = c.lam_ref
-    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {lam0:g}, "
+    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {c.lam0:g}, "
           f"tol = {c.tol:g} m")
     head = ("method", "lam", "|lam - lam*|", "|x_max - x_s| m", "iter", "n_sim", "time ms",
-            "converged")
+            "cause")
     rows = [head]
     for r in c.results:
         err = f"{abs(r.lam - ref):.1e}" if math.isfinite(ref) and math.isfinite(r.lam) else "-"
         rows.append((r.method, f"{r.lam:.12f}", err, f"{abs(r.residual):.1e}", str(r.iterations),
-                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", "yes" if r.converged else "NO"))
+                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", r.cause.value))
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
     for row in rows:
         print("  ".join(cell.rjust(w) if i else cell.ljust(w)
@@ -421,7 +423,7 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = writable_folder("--out", args.out)
+    out = check_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -460,27 +462,22 @@ def _parse_workers(text: str | None) -> int | None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``linear-engine sweep --grid KEY=START:STOP:NUM ... --out FILE.csv``."""
+    import logging
+
     from .solvers import DEFAULT_TOL
-    from .sweep import parse_grid, sweep
+    from .sweeps import parse_grid, read_sweep, sweep
 
     p = load_params(args)
     grid = parse_grid(args.grid)
     lam0, tol = _solver_inputs(args)
     options = _parse_options(args.options)
     workers = _parse_workers(args.workers)
-    if args.backend == "dask" and args.scheduler is None:
-        raise ParameterError("--scheduler", None, "is required with --backend dask "
-                             "(the scheduler's address, e.g. tcp://host:8786)")
-    if args.backend == "local" and args.scheduler is not None:
-        raise ParameterError("--scheduler", args.scheduler, "needs --backend dask")
-    if args.backend == "dask" and workers is not None:
-        raise ParameterError("--workers", args.workers, "applies to --backend local only "
-                             "(a dask cluster has its own workers)")
+    if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
+        check_folder("--plot", args.plot)
     out = Path(args.out)
-    if out.is_dir():
-        raise ParameterError("--out", args.out, "must be a file name, not a folder")
-    writable_folder("--out", out.parent, args.out)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    muted = logging.root.manager.disable
+    if args.backend == "dask":       # dask logs a lost scheduler as tracebacks: one line says it
+        logging.disable(logging.CRITICAL)
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
@@ -491,13 +488,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
                                  else exc.value, exc.rule) from None
         raise
-    except (OSError, RuntimeError) as exc:     # a write that failed, a worker that died
+    except (OSError, RuntimeError) as exc:     # a write that failed, a worker or cluster gone
         detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         _print_error(f"sweep into {args.out} stopped: {detail}; the rows written so far are "
                      "kept: fix the cause and run the same command with --resume")
         return EXIT_FAILED
     except KeyboardInterrupt:
-        from .sweep import read_sweep
         try:
             n = len(read_sweep(out))
         except (OSError, ParameterError):
@@ -505,26 +501,29 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         print(f"{PROG}: interrupted: {n} points are in {out}; run the same command with "
               "--resume to finish", file=sys.stderr)
         return 130
+    finally:
+        logging.disable(muted)
     plots, note = [], None
-    if plot_dir is not None:
+    if args.plot is not None:
         from .plotting import sweep_figures
-        plots, note = sweep_figures(table, p, plot_dir, args.fmt)
-    failed = table.failed
+        plots, note = sweep_figures(table, p, writable_folder("--plot", args.plot), args.fmt)
+    code = EXIT_OK if table.all_converged else EXIT_FAILED
     if args.json:
         doc = {"out": str(out), "grid": table.grid, "method": args.method,
-               "n_points": len(table), "n_converged": len(table) - len(failed),
-               "n_failed": len(failed), "n_resumed": table.n_resumed,
-               "n_computed": table.n_computed, "all_converged": not failed,
+               "n_points": len(table), "n_converged": table.n_converged,
+               "n_failed": table.n_failed, "n_resumed": table.n_resumed,
+               "n_computed": table.n_computed, "all_converged": table.all_converged,
                "elapsed_s": table.elapsed_s, "workers": table.workers,
                "backend": table.backend, "sweep_id": table.sweep_id,
                "plots": [str(f) for f in plots], "plot_note": note, "rows": list(table)}
         print_json(doc, p)
-        return EXIT_OK if not failed else EXIT_FAILED
+        return code
     shape = " x ".join(f"{len(v)} {k}" for k, v in table.grid.items())
     rate = table.n_computed / table.elapsed_s if table.elapsed_s > 0 else math.nan
+    failed = table.failed
     rows = [("points", f"{len(table)} ({shape})"),
-            ("converged", f"{len(table) - len(failed)}" + (f", {len(failed)} NOT" if failed
-                                                            else " (all)")),
+            ("converged", f"{table.n_converged}" + (f", {len(failed)} NOT" if failed
+                                                   else " (all)")),
             ("computed", (f"{table.n_computed} in {table.elapsed_s:.3g} s ({rate:.4g} points/s, "
                           f"{table.workers} {'dask thread' if table.backend == 'dask' else 'worker'}"
                           f"{'s' if table.workers != 1 else ''})" if table.n_computed else
@@ -545,9 +544,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if failed:
         r = failed[0]
         at = ", ".join(f"{k} = {r[k]:g}" for k in table.keys)
-        rows.append(("first failure", f"index {r['index']} ({at}): {r['message']}"))
+        rows.append(("first failure", f"index {r['index']} ({at}), {r['cause'] or 'cause unknown'}"
+                                      f": {r['message']}"))
     print_summary(rows)
-    return EXIT_OK if not failed else EXIT_FAILED
+    return code
 
 
 # -- cycle ------------------------------------------------------------------------
@@ -663,13 +663,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except ParameterError as exc:
-        _print_error(str(exc))
+        _print_error(_with_origin(exc, args))
         return EXIT_BAD_INPUT
     except IntegrationError as exc:
         _print_error(str(exc))
         return EXIT_FAILED
     except OSError as exc:             # e.g. a disk that fills up while writing
         _print_error(f"{exc.filename or 'output'}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    except ArithmeticError as exc:     # a last resort: the input checks should have caught it
+        _print_error(f"arithmetic {type(exc).__name__} ({exc}) with these parameters; "
+                     "please report the command line")
         return EXIT_FAILED
 
 

@@ -158,6 +158,8 @@ def rest_point(p: EngineParams, lam: float) -> tuple[float, float, float, float]
     lo, hi, x_mr = p.x0, None, kick_head(p)
     for k in range(1, 61):
         b = x_mr - (x_mr - p.x0) * 2.0 ** -k
+        if b >= x_mr:               # no rest point short of the head in double precision
+            break
         if g(b) < 0:
             hi = b
             break

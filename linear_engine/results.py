@@ -5,7 +5,7 @@ import dataclasses
 import enum
 import math
 
-import numpy as np
+from .io import jsonable
 
 
 class Cause(str, enum.Enum):
@@ -89,6 +89,10 @@ class SolveResult:
         Wall time, s.
     message : str
         What happened; on failure, the cause and what to try.
+    cause : Cause
+        Why the solve ended, as data: ``Cause.CONVERGED`` exactly when
+        ``converged``, else one of the other documented values (``to_dict``
+        gives its string value).
     history : tuple of Iterate
         One entry per iterate, first to last.
     lam0, tol : float
@@ -110,6 +114,7 @@ class SolveResult:
     n_sim: int
     time_s: float
     message: str
+    cause: Cause
     history: tuple
     lam0: float
     tol: float
@@ -130,21 +135,7 @@ class SolveResult:
     def to_dict(self) -> dict:
         """JSON-ready fields (history as a list of dicts; nan as None)."""
         d = dataclasses.asdict(self)
+        d["cause"] = self.cause.value
         d["power"], d["frequency"] = self.power, self.frequency
         return jsonable(d)
 
-
-def jsonable(obj):
-    """``obj`` ready for strict JSON: nan/inf as None, NumPy scalars and arrays as Python."""
-    if isinstance(obj, (float, np.floating)):
-        obj = float(obj)
-        return obj if math.isfinite(obj) else None
-    if isinstance(obj, np.integer):
-        return int(obj)
-    if isinstance(obj, np.ndarray):
-        return jsonable(obj.tolist())
-    if isinstance(obj, dict):
-        return {str(k): jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [jsonable(v) for v in obj]
-    return obj

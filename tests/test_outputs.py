@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from helpers import assert_one_error_line
 
@@ -200,56 +201,86 @@ def test_convergence_figure_without_closed_form(tmp_path):
 def test_every_figure_function_returns_the_path_written(tmp_path):
     s = le.simulate(BDC, 1.461)
     runs = [le.solve(BDC, "heuristic", lam0=l0) for l0 in (1.0, 2.0)]
-    paths = [plotting.stroke_figure(BDC, s, tmp_path / "a.png"),
-             plotting.stroke_figure(BDC, 1.461, tmp_path / "b", "pdf"),
-             plotting.fig2_figure(BDC, tmp_path / "c.png", runs=runs),
-             plotting.fig3_figure(BDC, runs[0].lam, tmp_path / "d.svg"),
-             plotting.lam_star_figure(tmp_path / "e.png")]
+    fine = le.simulate(BDC, runs[0].lam, options=le.SimOptions(n_grid=256))
+    paths = [plotting.stroke_figure(s, BDC, tmp_path / "a.png"),
+             plotting.stroke_figure(fine, BDC, tmp_path / "b", "pdf"),
+             plotting.fig2_figure(runs, BDC, tmp_path / "c.png",
+                                  lam_star=reference.lam_star(BDC)),
+             plotting.fig3_figure(fine, BDC, tmp_path / "d.svg"),
+             plotting.lam_star_figure(reference.lam_star_curves(EQ3, BDC), tmp_path / "e.png")]
     assert [p.name for p in paths] == ["a.png", "b.pdf", "c.png", "d.svg", "e.png"]
     for p in paths:
         assert_figure(p, p.suffix[1:])
     assert_no_temp_files(tmp_path)
 
 
+@pytest.fixture(scope="module")
+def computed():
+    """What the figures draw, computed once: a stroke, heuristic runs, a comparison,
+    the lam*(x_m) curves and the rows of a 3 x 2 sweep."""
+    rows = [{"x_m": x, "q_in": q, "converged": True, "lam": x * q, "power": 0.0}
+            for x in (0.026, 0.03, 0.034) for q in (20.0, 25.0)]
+    return {"s": le.simulate(EQ3, 1.04),
+            "runs": [le.solve(EQ3, "heuristic", lam0=l0) for l0 in (1.0, 2.0)],
+            "c": compare(EQ3, lam0=1.0, methods=("newton", "heuristic", "analytic")),
+            "curves": reference.lam_star_curves(EQ3, BDC, n=20), "rows": rows,
+            "grid": {"x_m": [0.026, 0.03, 0.034], "q_in": [20.0, 25.0]}}
+
+
+def test_figures_never_compute(tmp_path, monkeypatch, computed):
+    """Figures take results: with the solvers and the integrator broken, every figure
+    is still drawn from results computed before."""
+    from linear_engine import comparison, solvers, stroke
+    s, runs, c, curves = (computed[k] for k in ("s", "runs", "c", "curves"))
+
+    def boom(*a, **k):
+        raise AssertionError("a figure computed")
+    for mod, name in ((stroke, "simulate"), (le, "simulate"), (solvers, "solve"), (le, "solve"),
+                      (comparison, "compare"), (reference, "lam_star"),
+                      (reference, "lam_star_curves")):
+        monkeypatch.setattr(mod, name, boom)
+    paths = [plotting.stroke_figure(s, EQ3, tmp_path / "a"),
+             plotting.fig2_figure(runs, EQ3, tmp_path / "b"),
+             plotting.fig3_figure(s, EQ3, tmp_path / "c"),
+             plotting.convergence_figure(c, EQ3, tmp_path / "d"),
+             plotting.lam_star_figure(curves, tmp_path / "e"),
+             plotting.sweep_map_figure(computed["rows"], computed["grid"], "lam", tmp_path / "f")]
+    for p in paths:
+        assert_figure(p)
+
+
+def test_lam_star_curves_are_the_closed_form():
+    c = reference.lam_star_curves(EQ3, BDC, x_m_max=0.05, n=7)
+    assert c["x_m"].shape == (7,) and c["x_m"][-1] == pytest.approx(0.05, rel=1e-14)
+    assert np.all(np.diff(c["x_m"]) > 0) and c["x_m"][0] > EQ3.x_s
+    for i in (0, 3, 6):
+        xm = float(c["x_m"][i])
+        assert c["lam"]["eq3, x0 = -x_s"][i] == reference.lam_star(EQ3.replace(x_m=xm))
+        assert c["lam"]["eq3, x0 = 0"][i] == reference.lam_star(EQ3.replace(x_m=xm, x0=0.0))
+        assert c["lam"]["bdc"][i] == reference.lam_star(BDC.replace(x_m=xm))
+    assert c["presets"]["bdc"] == (BDC.x_m, reference.lam_star(BDC))
+    assert c["lam_bound"] == EQ3.lam_bound and c["x_s"] == EQ3.x_s
+    # The printed Eq. 3 stays under its bound (docs/reference.md).
+    assert c["lam"]["eq3, x0 = -x_s"].max() < EQ3.lam_bound
+    with pytest.raises(le.ParameterError, match="x_m_max"):
+        reference.lam_star_curves(EQ3, BDC, x_m_max=EQ3.x_s)
+
+
 def test_importing_plotting_needs_no_display(tmp_path):
-    code = ("import sys, linear_engine.plotting as p, linear_engine as le\n"
-            "p.stroke_figure(le.EngineParams.from_preset('paper-eq3'), 1.04, 'x.png')\n"
+    """``import linear_engine`` (and the CLI without --plot) never imports matplotlib; the
+    figures use it without pyplot (no global state, no GUI backend)."""
+    code = ("import sys, linear_engine as le, linear_engine.cli as cli\n"
+            "q = le.EngineParams.from_preset('paper-eq3')\n"
+            "le.solve(q, 'newton')\n"
+            "cli.main(['simulate', '--lam', '1.04'])\n"
+            "print('matplotlib' in sys.modules)\n"
+            "import linear_engine.plotting as p\n"
+            "p.stroke_figure(le.simulate(q, 1.04), q, 'x.png')\n"
             "print('matplotlib.pyplot' in sys.modules)")
     rc, out, err = run_process(["-c", code], cwd=tmp_path)
     assert rc == 0, err
-    assert out.strip() == "False"               # never pyplot: no global state, no GUI backend
+    assert out.strip().splitlines()[-2:] == ["False", "False"]
     assert_figure(tmp_path / "x.png")
-
-
-# -- files ----------------------------------------------------------------------------------
-@pytest.mark.parametrize("given, fmt, expected", [
-    ("a.png", None, ("a.png", "png")), ("a", None, ("a.png", "png")),
-    ("a.svg", None, ("a.svg", "svg")), ("a.png", "pdf", ("a.pdf", "pdf")),
-    ("a.b", "svg", ("a.b.svg", "svg")), ("a.PDF", None, ("a.PDF", "pdf"))])
-def test_figure_path(given, fmt, expected):
-    path, f = plotting.figure_path(given, fmt)
-    assert (path.name, f) == expected
-
-
-def test_figure_path_bad_format():
-    with pytest.raises(le.ParameterError, match="format"):
-        plotting.figure_path("a.png", "jpg")
-
-
-def test_atomic_write_keeps_old_file_on_failure(tmp_path):
-    target = tmp_path / "f.txt"
-    target.write_text("old")
-
-    def broken(fh):
-        fh.write(b"half")
-        raise RuntimeError("boom")
-    with pytest.raises(RuntimeError):
-        plotting.atomic_write(target, broken)
-    assert target.read_text() == "old"
-    assert_no_temp_files(tmp_path)
-    plotting.atomic_write(target, lambda fh: fh.write(b"new"))
-    assert target.read_text() == "new"
-    assert_no_temp_files(tmp_path)
 
 
 # -- unwritable output: exit 2, one line, before any computation ------------------------------
@@ -357,3 +388,50 @@ def test_reproduce_takes_the_shared_parameter_options(tmp_path, capsys):
     assert doc["presets"]["paper-bdc"]["lam_star"] == pytest.approx(reference.lam_star(p),
                                                                      rel=1e-14)
     assert not (tmp_path / "fig2_paper-eq3.png").exists()
+
+
+def test_contour_labels_sit_inside_the_frame():
+    """On a coarse grid a contour line is a few vertices on the edges: its label goes
+    inside, where the frame cannot cut it, or nowhere."""
+    from matplotlib.figure import Figure
+    from linear_engine.plotting.sweep_maps import _label_points
+
+    vx, vy = np.array([0.026, 0.034]), np.array([0.0, 40.0])       # 2 x 2: no inner vertex
+    z = np.outer(vx, vy).T                                    # straight contour lines
+    cs = Figure().subplots().contour(vx, vy, z, levels=[0.2, 0.5, 1.0, 1.3])
+    points = _label_points(cs, vx, vy)
+    assert len(points) >= 2
+    for x, y in points:
+        u, w = (x - vx[0]) / (vx[-1] - vx[0]), (y - vy[0]) / (vy[-1] - vy[0])
+        assert 0.1 < u < 0.9 and 0.1 < w < 0.9, (u, w)
+
+
+def test_every_figure_is_legible_and_labelled(tmp_path, monkeypatch, computed):
+    """At the size written (3.5 in a column, 7 in two): no text under 6 pt, and every
+    axis that shows tick labels has a label with its unit in parentheses (counts such as
+    the iteration number excepted)."""
+    from matplotlib.figure import Figure
+    drawn = []
+    real = Figure.savefig
+    monkeypatch.setattr(Figure, "savefig",
+                        lambda self, *a, **k: (drawn.append(self), real(self, *a, **k))[1])
+    s, runs, c, rows = (computed[k] for k in ("s", "runs", "c", "rows"))
+    plotting.stroke_figure(s, EQ3, tmp_path / "a")
+    plotting.fig2_figure(runs, EQ3, tmp_path / "b", lam_star=reference.lam_star(EQ3))
+    plotting.fig3_figure(s, EQ3, tmp_path / "c")
+    plotting.convergence_figure(c, EQ3, tmp_path / "d")
+    plotting.lam_star_figure(computed["curves"], tmp_path / "e")
+    plotting.sweep_map_figure(rows, computed["grid"], "lam", tmp_path / "f")
+    plotting.sweep_map_figure(rows[::2], {"x_m": [0.026, 0.03, 0.034]}, "lam", tmp_path / "g")
+    assert len(drawn) == 7
+    for fig in drawn:
+        width = fig.get_size_inches()[0]
+        assert width in (3.5, 4.1, 7.0), width
+        for text in fig.findobj(lambda o: hasattr(o, "get_fontsize") and hasattr(o, "get_text")):
+            if text.get_text().strip() and text.get_visible():
+                assert text.get_fontsize() >= 6, (text.get_text(), text.get_fontsize())
+        for ax in fig.axes:
+            for axis, label in ((ax.xaxis, ax.get_xlabel()), (ax.yaxis, ax.get_ylabel())):
+                shown = [t for t in axis.get_ticklabels() if t.get_visible() and t.get_text()]
+                if shown and label != "iteration":
+                    assert "(" in label and label.rstrip().endswith(")"), (fig, label)
