@@ -28,3 +28,6 @@ __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simul
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]
 __version__ = "0.1.0"
+from .sensitivities import Sensitivity, sensitivity
+
+__all__ += ["sensitivity", "Sensitivity"]

@@ -152,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "figure format (default png)")
     sp.set_defaults(func=cmd_reproduce)
     _cycle_parser(sub, common)
+    _sensitivity_parser(sub, common)
     return parser
 
 
@@ -647,6 +648,70 @@ def cmd_cycle(args: argparse.Namespace) -> int:
         if plot_file is not None:
             print(f"cycle figure: {plot_file}")
     return EXIT_OK if r.converged else EXIT_FAILED
+
+
+# -- sensitivity --------------------------------------------------------------------
+def _sensitivity_parser(sub, common) -> None:
+    """The ``sensitivity`` subcommand's options."""
+    sp = sub.add_parser("sensitivity", parents=[common],
+                        help="derivatives of the solved outputs w.r.t. every key",
+                        description="Design sensitivities by the implicit function theorem at "
+                                    "the solution: d output / d key and the elasticities "
+                                    "(d output / d key)(key / output).")
+    sp.add_argument("--problem", default="stroke", choices=("stroke", "cycle"),
+                    help="the stroke (lam with x_max = x_s) or the cycle's design (default stroke)")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the cycle's free key (default c_e)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+    sp.add_argument("--outputs", default=None, metavar="A,B",
+                    help="outputs to differentiate, comma-separated (default lam,t_turn for "
+                         "the stroke; lam,<free>,frequency,power,efficiency for the cycle)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/tornado_<output>.<format>: the elasticities")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_sensitivity)
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """``linear-engine sensitivity``: derivatives and elasticities of the solved outputs."""
+    from .sensitivities import sensitivity
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    outputs = None if args.outputs is None else [o.strip() for o in args.outputs.split(",")]
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    try:
+        s = sensitivity(p, args.problem, outputs, free=args.free, x_l=num("x_l", args.x_l),
+                        x_r=num("x_r", args.x_r), options=sim_options(args))
+    except ParameterError as exc:
+        if exc.key == "p":          # the solve at which to differentiate did not converge
+            _print_error(exc.rule)
+            return EXIT_FAILED
+        raise
+    files = []
+    if plot_dir is not None:
+        from .sensitivity_figures import tornado_figures
+        files = tornado_figures(s, plot_dir, args.fmt)
+    if args.json:
+        doc = s.to_dict()
+        doc["plots"] = [str(f) for f in files]
+        print_json(doc, p)
+        return EXIT_OK
+    print(f"{s.problem} sensitivities" + (f" (free {s.free})" if s.free else "")
+          + ": d output / d key and elasticity (d ln output / d ln key)")
+    for o in s.outputs:
+        print(f"\n{o} = {s.values[o]:.10g}")
+        rows = sorted(s.keys, key=lambda k: -abs(s.derivative(o, k) * s.params[k]))
+        for k in rows:
+            e = s.elasticity(o, k)
+            print(f"  {k:<8} d/dkey = {s.derivative(o, k):+.6e}   elasticity = "
+                  + (f"{e:+.4f}" if math.isfinite(e) else "- (key = 0)"))
+    for f in files:
+        print(f"tornado chart: {f}")
+    return EXIT_OK
 
 
 # -- entry point -----------------------------------------------------------------
