@@ -31,3 +31,6 @@ __version__ = "0.1.0"
 from .sensitivities import Sensitivity, sensitivity
 
 __all__ += ["sensitivity", "Sensitivity"]
+from .optimization import OptimizationResult, optimize
+
+__all__ += ["optimize", "OptimizationResult"]

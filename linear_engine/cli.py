@@ -153,6 +153,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_reproduce)
     _cycle_parser(sub, common)
     _sensitivity_parser(sub, common)
+    _optimize_parser(sub, common)
     return parser
 
 
@@ -712,6 +713,108 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     for f in files:
         print(f"tornado chart: {f}")
     return EXIT_OK
+
+
+# -- optimize ---------------------------------------------------------------------
+def _optimize_parser(sub, common) -> None:
+    """The ``optimize`` subcommand's options."""
+    sp = sub.add_parser("optimize", parents=[common], help="the design that maximizes an output",
+                        description="Parametric design optimization: IPOPT with exact first "
+                                    "derivatives through both strokes (or SciPy SLSQP), the "
+                                    "periodic cycle (or the stroke) as equality constraints.")
+    g = sp.add_mutually_exclusive_group(required=True)
+    g.add_argument("--maximize", metavar="OUTPUT", help="output to maximize (e.g. power)")
+    g.add_argument("--minimize", metavar="OUTPUT", help="output to minimize")
+    sp.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
+                    help="a key the design may change, with its bounds (repeatable)")
+    sp.add_argument("--constraint", action="append", default=[], metavar="OUT<=V",
+                    help="a constraint on an output, e.g. 'p_peak_l<=1e7' (repeatable)")
+    sp.add_argument("--start", action="append", default=[], metavar="KEY=VALUE",
+                    help="start of a varied key (default its value in the parameter set)")
+    sp.add_argument("--problem", default="cycle", choices=("cycle", "stroke"),
+                    help="the periodic cycle (default; recommended) or the single stroke")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the cycle's free key (default c_e)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+    sp.add_argument("--method", default="ipopt", choices=("ipopt", "slsqp"),
+                    help="ipopt (exact first derivatives; default) or slsqp (finite differences)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/history.<format> and DIR/cycle.<format> (the optimum)")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_optimize)
+
+
+def _parse_constraint(text: str) -> tuple[str, tuple[str, float]]:
+    for op in ("<=", ">="):
+        if op in text:
+            name, value = text.split(op, 1)
+            return name.strip(), (op, parse_float(f"--constraint {name.strip()}", value.strip()))
+    raise ParameterError("--constraint", text, "must be OUTPUT<=VALUE or OUTPUT>=VALUE")
+
+
+def _parse_vary(text: str) -> tuple[str, tuple[float, float]]:
+    key, bounds = split_item("--vary", text, "x_m=0.024:0.05")
+    parts = bounds.split(":")
+    if len(parts) != 2:
+        raise ParameterError("--vary", text, "must be KEY=LO:HI, e.g. x_m=0.024:0.05")
+    return key.strip(), (parse_float(f"--vary {key} lo", parts[0]),
+                         parse_float(f"--vary {key} hi", parts[1]))
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    """``linear-engine optimize``: the optimal design within bounds and constraints."""
+    from .optimization import optimize
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    if not args.vary:
+        raise ParameterError("--vary", None, "give at least one KEY=LO:HI")
+    vary = dict(_parse_vary(t) for t in args.vary)
+    cons = dict(_parse_constraint(t) for t in args.constraint)
+    start = {}
+    for item in args.start:
+        key, value = split_item("--start", item, "x_m=0.03")
+        start[key.strip()] = parse_float(f"--start {key}", value)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    r = optimize(p, maximize=args.maximize, minimize=args.minimize, vary=vary, constraints=cons,
+                 problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
+                 x_r=num("x_r", args.x_r), start=start or None, method=args.method,
+                 options=sim_options(args))
+    files = []
+    if plot_dir is not None and r.history:
+        from .optimization_figures import history_figure
+        files.append(history_figure(r, plot_dir / "history", args.fmt))
+        if r.problem == "cycle" and r.check is not None and r.check.t.size >= 3:
+            from .cycle_figures import cycle_figure
+            files.append(cycle_figure(r.check, EngineParams.from_dict(r.optimum),
+                                      plot_dir / "cycle", args.fmt))
+    q = EngineParams.from_dict(r.optimum)
+    if args.json:
+        doc = r.to_dict()
+        doc["plots"] = [str(f) for f in files]
+        print_json(doc, q)
+    else:
+        rows = [("problem", r.problem), ("method", r.method),
+                ("converged", "yes" if r.converged else f"NO ({r.cause})"),
+                (f"{r.sense}", f"{r.objective_name} = {r.objective:.10g}")]
+        rows += [(k, f"{v:.10g}") for k, v in r.varied.items()]
+        rows.append(("lam", f"{r.lam:.10g}"))
+        if r.free:
+            rows.append((r.free, f"{r.optimum[r.free]:.10g}"))
+        for name, (op, v, a) in r.constraints.items():
+            rows.append((f"{name} {op} {v:g}", f"{a:.8g}"))
+        rows.append(("binding", ", ".join(f"{b} (d {r.objective_name}/d bound = "
+                                          f"{r.multipliers[b]:.4g})" if b in r.multipliers
+                                          else b for b in r.binding) or "none"))
+        rows += [("iterations", str(r.iterations)), ("n_sim", str(r.n_sim)),
+                 ("time", f"{r.time_s:.3f} s"), ("message", r.message)]
+        print_summary(rows)
+        for f in files:
+            print(f"figure: {f}")
+    return EXIT_OK if r.converged else EXIT_FAILED
 
 
 # -- entry point -----------------------------------------------------------------

@@ -53,57 +53,53 @@ _N_IN = _K0 + len(KEYS)
 
 
 # -- one stroke, differentiable ------------------------------------------------------
-@functools.lru_cache(maxsize=32)
-def _stroke_function(phase: str, opts: SimOptions) -> ca.Function:
-    """``[x, v, integral v^2 dt]`` after ``T`` seconds from ``(x0, v0)``: CVODES in time
-    scaled by ``T`` on ``y = [x/x_m, v T/x_m]`` (O(1) components), as an MX Function
-    of the input vector (see ``_X0`` ...) whose derivatives CasADi takes by forward
-    sensitivities of the integrator."""
-    P, pvec = model.symbolic_params()
-    lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
-    y = ca.SX.sym("y", 2)
-    x, v = P.x_m * y[0], P.x_m * y[1] / T
-    F = {"power": lambda: model.force_power(P, x, v, lam, xl),
-         "return": lambda: model.force_return(P, x, v, lam),
-         "stroke": lambda: model.force(P, x, v, lam)}[phase]()
-    dyn = ca.vertcat(y[1], T ** 2 / P.x_m * F / P.m_s)
-    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
-          "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
-          "disable_internal_warnings": True, "show_eval_warnings": False}
-    if opts.method == "adams":
-        cv["max_order"] = 8         # as stroke.py: steadier near a head
-    # the quadrature (and its sensitivities: energy, power) under error control too
-    cv["quad_err_con"] = True
-    cv["fsens_err_con"] = True
-    I = ca.integrator(f"sens_{phase}", "cvodes",
-                      {"x": y, "p": ca.vertcat(lam, T, xl, pvec), "ode": dyn,
-                       "quad": T * v ** 2}, 0.0, [1.0], cv)
-    u = ca.MX.sym("u", _N_IN)
-    xm, Tm = u[_K0 + KEYS.index("x_m")], u[_T]
-    r = I(x0=ca.vertcat(u[_X0] / xm, u[_V0] * Tm / xm),
-          p=ca.vertcat(u[_LAM], Tm, u[_XL], u[_K0:]))
-    out = ca.vertcat(xm * r["xf"][0], xm * r["xf"][1] / Tm, r["qf"])
-    return ca.Function(f"stroke_{phase}", [u], [out])
+def _force(phase: str, P, x, v, lam, xl):
+    return {"power": lambda: model.force_power(P, x, v, lam, xl),
+            "return": lambda: model.force_return(P, x, v, lam),
+            "stroke": lambda: model.force(P, x, v, lam)}[phase]()
 
 
 @functools.lru_cache(maxsize=256)
-def _stroke_jacobian(phase: str, cols: tuple, opts: SimOptions) -> ca.Function:
-    """``(u, nom) -> (out, d out / d u[cols] * nom)``: the Jacobian in the columns
-    ``cols`` only, each direction scaled by its nominal size (so that the sensitivity
-    states are O(1) for CVODES's error control)."""
-    f = _stroke_function(phase, opts)
-    u = ca.MX.sym("u", _N_IN)
-    a = ca.MX.sym("a", len(cols))
-    nom = ca.MX.sym("nom", len(cols))
-    parts = [u[i] for i in range(_N_IN)]
-    for j, c in enumerate(cols):
-        parts[c] = u[c] + nom[j] * a[j]
-    out = f(ca.vertcat(*parts))
-    J = ca.jacobian(out, a)
-    zero = ca.DM.zeros(len(cols))
-    return ca.Function(f"jac_{phase}", [u, nom], [ca.substitute(out, a, zero),
-                                                  ca.substitute(J, a, zero)])
+def _integrator(phase: str, cols: tuple, opts: SimOptions) -> ca.Function:
+    """One stroke with its forward sensitivity equations in the input columns ``cols``
+    (``_T`` excluded: the end state's derivative in the horizon is the ODE itself).
+
+    Physical state ``[x, v, S_x1, S_v1, ...]`` (``S_j = dz/du_j nom_j``) scaled to
+    ``[x/x_m, v T/x_m, ...]`` over ``tau in [0, 1]`` so that every component is O(1);
+    quadratures ``integral v^2 dt`` and its sensitivities ``integral 2 v S_vj dt``.
+    Parameters: the input vector (``_X0`` ...) and the nominal sizes ``nom``.
+    """
+    P, pvec = model.symbolic_params()
+    lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
+    nom = ca.SX.sym("nom", len(cols))
+    u = ca.vertcat(ca.SX.sym("x0"), ca.SX.sym("v0"), T, lam, xl, pvec)
+    n = len(cols)
+    z = ca.SX.sym("z", 2)
+    S = ca.SX.sym("S", 2, n)
+    f = ca.vertcat(z[1], _force(phase, P, z[0], z[1], lam, xl) / P.m_s)
+    jz = ca.jacobian(f, z)
+    dS = ca.horzcat(*[jz @ S[:, j] + ca.jacobian(f, u[c]) * nom[j] for j, c in enumerate(cols)]) \
+        if n else ca.SX(2, 0)
+    phys = ca.vertcat(z, ca.vec(S))
+    rhs = ca.vertcat(f, ca.vec(dS))
+    y = ca.SX.sym("y", 2 + 2 * n)
+    unscale = ca.repmat(ca.vertcat(P.x_m, P.x_m / T), 1 + n, 1)
+    scale = ca.repmat(ca.vertcat(T / P.x_m, T ** 2 / P.x_m), 1 + n, 1)
+    dyn = ca.substitute(scale * rhs, phys, unscale * y)
+    v = P.x_m * y[1] / T
+    sv = [P.x_m * y[3 + 2 * j] / T for j in range(n)]
+    quad = T * ca.vertcat(v ** 2, *[2 * v * s for s in sv])
+    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
+          "linear_multistep_method": opts.method,
+          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
+          "disable_internal_warnings": True, "show_eval_warnings": False,
+          # the quadratures (energy, power and their sensitivities) under error control too
+          "quad_err_con": True}
+    if opts.method == "adams":
+        cv["max_order"] = 8         # as stroke.py: steadier near a head
+    I = ca.integrator(f"sens_{phase}_{n}", "cvodes",
+                      {"x": y, "p": ca.vertcat(u, nom), "ode": dyn, "quad": quad}, 0.0, [1.0], cv)
+    return I
 
 
 def _nominal(u: np.ndarray, cols: tuple, x_m: float) -> list:
@@ -115,13 +111,39 @@ def _nominal(u: np.ndarray, cols: tuple, x_m: float) -> list:
 
 
 def _eval(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
-    """``out (3,)`` and ``J (3, len(cols))`` (per unit of each column) of one stroke."""
+    """``out = [x, v, integral v^2 dt]`` after ``u[_T]`` seconds from ``(u[_X0], u[_V0])``
+    and ``J (3, len(cols))``, its derivatives per unit of each input column."""
     u = np.asarray(u, dtype=float)
-    if not cols:
-        return np.array(_stroke_function(phase, opts)(u)).ravel(), np.zeros((3, 0))
-    nom = _nominal(u, cols, u[_K0 + KEYS.index("x_m")])
-    out, J = _stroke_jacobian(phase, cols, opts)(u, nom)
-    return np.array(out).ravel(), np.array(J) / np.array(nom)
+    sens = tuple(c for c in cols if c != _T)
+    xm, T = u[_K0 + KEYS.index("x_m")], u[_T]
+    nom = _nominal(u, sens, xm)
+    y0 = np.zeros(2 + 2 * len(sens))
+    y0[0], y0[1] = u[_X0] / xm, u[_V0] * T / xm
+    for j, c in enumerate(sens):
+        if c == _X0:
+            y0[2 + 2 * j] = nom[j] / xm         # dx(0)/dx0 = 1, in units of nom
+        elif c == _V0:
+            y0[3 + 2 * j] = nom[j] * T / xm
+    r = _integrator(phase, sens, opts)(x0=y0, p=np.concatenate([u, nom]))
+    yf, qf = np.array(r["xf"]).ravel(), np.array(r["qf"]).ravel()
+    phys = yf * np.tile([xm, xm / T], 1 + len(sens))
+    x, v = phys[0], phys[1]
+    out = np.array([x, v, qf[0]])
+    J = np.zeros((3, len(cols)))
+    for j, c in enumerate(cols):
+        if c == _T:
+            a = float(_force(phase, _params_of(u), x, v, u[_LAM], u[_XL])) / u[_K0 + KEYS.index("m_s")]
+            J[:, j] = [v, a, v * v]
+        else:
+            k = sens.index(c)
+            J[:, j] = np.array([phys[2 + 2 * k], phys[3 + 2 * k], qf[1 + k]]) / nom[k]
+    return out, J
+
+
+def _params_of(u: np.ndarray):
+    """The keys of an input vector as an object with attributes (resolved values)."""
+    import types
+    return types.SimpleNamespace(**dict(zip(KEYS, (float(a) for a in u[_K0:]))))
 
 
 def _turn(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions, accel) -> tuple:
@@ -143,13 +165,14 @@ def _peak_time(phase: str, u: np.ndarray, t0: float, opts: SimOptions, accel, je
     for _ in range(20):
         w = u.copy()
         w[_T] = t
-        out = np.array(_stroke_function(phase, opts)(w)).ravel()
+        out, _ = _eval(phase, w, (), opts)
         a, j = float(accel(out[0], out[1])), float(jerk(out[0], out[1]))
         if j == 0:
             break
         step = -a / j
         t += step
-        if abs(step) <= 1e-13 * t:
+        # v is stationary at the peak: an error dt in its time moves v by ~ j dt^2 / 2
+        if abs(step) <= 1e-8 * t:
             break
     return t
 
@@ -211,40 +234,39 @@ def _theta(p: EngineParams, lam: float, x_l: float | None = None) -> dict:
 
 def cycle_point(p: EngineParams, lam: float, x_l: float, dirs: tuple,
                 options: SimOptions | None = None, peaks: bool = False,
-                t_guess=None) -> Point:
+                t_guess=None, run=None) -> Point:
     """The cycle from rest at ``x_l`` with the derivatives of its turning points,
     stroke times and ``integral v^2 dt`` of each stroke in the directions ``dirs``
     (names among ``lam``, the keys, ``x_l``; keys as resolved values).
 
+    ``run``: the library's cycle at the same point, if already simulated.
     Raises CycleFailure as :func:`~linear_engine.cycle.simulate_cycle` does.
     """
     opts = options or SimOptions()
     plain = dataclasses.replace(opts, sensitivities=False)
-    run = simulate_cycle(p, lam, x_l, options=plain, t_guess=t_guess)
+    if run is None:
+        run = simulate_cycle(p, lam, x_l, options=plain, t_guess=t_guess)
     pv = list(p.resolved().values())
     acc_p = lambda x, v: float(model.force_power(p, x, v, lam, x_l)) / p.m_s
     acc_r = lambda x, v: float(model.force_return(p, x, v, lam)) / p.m_s
-    y, dy = {}, {}
-    # power stroke
+    y = {k: getattr(run, k) for k in _Y_CYCLE[:6]}
+    dy = {k: np.zeros(len(dirs)) for k in _Y_CYCLE}
     u1 = np.array([x_l, 0.0, run.t_power, lam, x_l] + pv)
-    cols1 = tuple(sorted({c for d in dirs for c in _theta_cols(d, "power")}))
-    out1, a1, dx1, dT1, dq1 = _turn("power", u1, cols1, opts, acc_p)
-    cd = lambda arr, ph, cols: _combine(np.atleast_2d(arr), cols, dirs, ph)[0]
-    y["x_r"], dy["x_r"] = run.x_r, cd(dx1, "power", cols1)
-    y["t_power"], dy["t_power"] = run.t_power, cd(dT1, "power", cols1)
-    y["v2_power"], dy["v2_power"] = run.v2_power, cd(dq1, "power", cols1)
-    # return stroke from x_R: its x0 column carries dx_R/dtheta
     u2 = np.array([run.x_r, 0.0, run.t_return, lam, x_l] + pv)
+    cols1 = tuple(sorted({c for d in dirs for c in _theta_cols(d, "power")}))
     cols2 = tuple(sorted({c for d in dirs for c in _theta_cols(d, "return")} | {_X0}))
-    out2, a2, dx2, dT2, dq2 = _turn("return", u2, cols2, opts, acc_r)
+    cd = lambda arr, ph, cols: _combine(np.atleast_2d(arr), cols, dirs, ph)[0]
 
     def chain(arr):
-        direct = cd(arr, "return", cols2)
-        return direct + arr[cols2.index(_X0)] * dy["x_r"]
+        """A return-stroke derivative: direct, plus through its start x_R."""
+        return cd(arr, "return", cols2) + arr[cols2.index(_X0)] * dy["x_r"]
 
-    y["x_l_next"], dy["x_l_next"] = run.x_l_next, chain(dx2)
-    y["t_return"], dy["t_return"] = run.t_return, chain(dT2)
-    y["v2_return"], dy["v2_return"] = run.v2_return, chain(dq2)
+    if dirs:
+        _, _, dx1, dT1, dq1 = _turn("power", u1, cols1, opts, acc_p)
+        dy["x_r"], dy["t_power"], dy["v2_power"] = (cd(a, "power", cols1)
+                                                    for a in (dx1, dT1, dq1))
+        _, _, dx2, dT2, dq2 = _turn("return", u2, cols2, opts, acc_r)
+        dy["x_l_next"], dy["t_return"], dy["v2_return"] = (chain(a) for a in (dx2, dT2, dq2))
     if peaks:
         # at the peak a = 0, so dv_peak/dtheta = dv/dtheta at the peak's time
         for ph, u, cols, acc, T, key in (("power", u1, cols1, acc_p, run.t_power,
@@ -262,24 +284,29 @@ def cycle_point(p: EngineParams, lam: float, x_l: float, dirs: tuple,
             tp = _peak_time(ph, u, min(max(t0, 1e-9 * T), T), opts, acc, jerk)
             w = u.copy()
             w[_T] = tp
-            out, J = _eval(ph, w, cols, opts)
-            if ph == "power":
-                y[key], dy[key] = float(out[1]), cd(J[1], ph, cols)
-            else:
-                y[key], dy[key] = float(-out[1]), -chain(J[1])
+            out, J = _eval(ph, w, cols if dirs else (), opts)
+            y[key] = s * float(out[1])
+            if dirs:
+                dy[key] = cd(J[1], ph, cols) if ph == "power" else -chain(J[1])
     return Point(y, dy, tuple(dirs), _theta(p, lam, x_l), run)
 
 
 def stroke_point(p: EngineParams, lam: float, dirs: tuple, options: SimOptions | None = None,
-                 t_guess=None) -> Point:
+                 t_guess=None, run=None) -> Point:
     """The stroke from rest at ``x0`` with ``dx_max``, ``dt_turn`` and ``d(integral v^2 dt)``
-    in the directions ``dirs`` (``lam`` and keys)."""
+    in the directions ``dirs`` (``lam`` and keys); ``run``: the library's stroke there,
+    if already simulated."""
     opts = options or SimOptions()
-    run = simulate(p, lam, options=dataclasses.replace(opts, sensitivities=False),
-                   t_guess=t_guess)
+    if run is None:
+        run = simulate(p, lam, options=dataclasses.replace(opts, sensitivities=False),
+                       t_guess=t_guess)
     if not run.moves:
         raise ParameterError("lam", lam, "the piston does not move at this lam (net force "
                              "at x0 <= 0): no stroke to differentiate")
+    if not dirs:
+        v2 = run.energy_out / p.c_e if p.c_e > 0 else 0.0     # only c_e v2 is used then
+        return Point({"x_max": run.x_max, "t_turn": run.t_turn, "v2": v2},
+                     {k: np.zeros(0) for k in _Y_STROKE}, (), _theta(p, lam), run)
     pv = list(p.resolved().values())
     acc = lambda x, v: float(model.force(p, x, v, lam)) / p.m_s
     u = np.array([p.x0, 0.0, run.t_turn, lam, 0.0] + pv)
@@ -349,11 +376,14 @@ def outputs_of(problem: str, point: Point) -> tuple[dict, dict]:
     yv = [point.y.get(n, math.nan) for n in names_y]
     val, dth, dyv = (np.array(a) for a in f(theta, yv))
     val = val.ravel()
-    idx = [th_names.index(d) for d in point.dirs]
+    # directions that are not parameters (e.g. a stroke's duration) move y only
+    direct = np.column_stack([dth[:, th_names.index(d)] if d in th_names
+                              else np.zeros(len(val)) for d in point.dirs]) \
+        if point.dirs else np.zeros((len(val), 0))
     dyy = np.array([point.dy.get(n, np.full(len(point.dirs), math.nan)) for n in names_y])
     # nan rows of y that an output does not use must not poison it
     contrib = np.where(dyv[:, :, None] == 0, 0.0, dyv[:, :, None] * dyy[None, :, :]).sum(1)
-    deriv = dth[:, idx] + contrib
+    deriv = direct + contrib
     return dict(zip(names, val)), {n: deriv[i] for i, n in enumerate(names)}
 
 
