@@ -18,13 +18,15 @@ import casadi as ca
 import numpy as np
 
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem, cycle_function
+from .base import Callback, CycleOutcome, CycleProblem, cycle_function, record, try_run
 
 
 def _solver(prob: CycleProblem, g, x, max_iter: int):
     rtol = 0.1 * prob.tol / prob.p.x_s
     ip = {"print_level": 0, "sb": "yes", "max_iter": max_iter,
           "hessian_approximation": "limited-memory", "nlp_scaling_method": "none",
+          # keep the free key on its rule (k >= 0): no evaluation beyond the bounds
+          "bound_relax_factor": 0.0,
           "tol": rtol, "constr_viol_tol": rtol, "acceptable_constr_viol_tol": rtol}
     return ca.nlpsol("cycle_ipopt", "ipopt", {"x": x, "f": ca.MX(0), "g": g},
                      {"ipopt": ip, "print_time": False, "error_on_fail": False,
@@ -57,15 +59,15 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
         failure += f"; first failed cycle: {f.ev.errors[0].reason}"
         cause = f.ev.errors[0].cause
     elif failure:
+        at_lam_bound = min(abs(lam - p.lam_min), abs(lam - p.lam_max)) <= 1e-6 * lam
         cause = Cause.FREE_KEY_OUT_OF_BOUNDS if k <= 1e-6 * start else \
-            Cause.NO_PERIODIC_ORBIT if lam in (p.lam_min, p.lam_max) else Cause.SOLVER_FAILURE
+            Cause.NO_PERIODIC_ORBIT if at_lam_bound else Cause.SOLVER_FAILURE
     return CycleOutcome(lam, k, prob.x_l, iters, f.ev.history, failure, cause,
                         info={"ipopt_iter_count": iters})
 
 
 def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                     max_iter: int = 50) -> CycleOutcome:
-    from .base import record, try_run
     p = prob.p
     history, errors, memo = [], [], {}
 
@@ -78,32 +80,15 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                 errors.append(err)
         return memo["run"]
 
-    class G(ca.Callback):
-        def __init__(self, name, jac=False):
-            ca.Callback.__init__(self)
-            self.jac = jac
-            self.construct(name, {"enable_fd": False})
+    def drift(u):
+        r = run(float(u[0]) * p.x_m)
+        return math.nan if r is None else (r.x_l_next - r.x_l) / p.x_m
 
-        def get_n_in(self):
-            return 2 if self.jac else 1
+    def slope(u):
+        r = run(float(u[0]) * p.x_m)
+        return math.nan if r is None else r.mu - 1.0
 
-        def get_n_out(self):
-            return 1
-
-        def eval(self, arg):
-            r = run(float(arg[0]) * p.x_m)
-            if r is None:
-                return [math.nan]
-            return [r.mu - 1.0] if self.jac else [(r.x_l_next - r.x_l) / p.x_m]
-
-        def has_jacobian(self):
-            return not self.jac
-
-        def get_jacobian(self, name, inames, onames, opts):
-            self._j = G(name, jac=True)
-            return self._j
-
-    g_fun = G("return_map")
+    g_fun = Callback("return_map", drift, 1, 1, jac=slope)
     x = ca.MX.sym("x")
     solver = _solver(prob, g_fun(x), x, max_iter)
     sol = solver(x0=x_l0 / p.x_m, lbx=-1.0 + 1e-6, ubx=1.0, lbg=0.0, ubg=0.0)
