@@ -34,3 +34,6 @@ __all__ += ["sensitivity", "Sensitivity"]
 from .optimization import OptimizationResult, optimize
 
 __all__ += ["optimize", "OptimizationResult"]
+from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
+
+__all__ += ["optimal_load", "OptimalLoadResult", "load_gain_curve"]

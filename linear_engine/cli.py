@@ -154,6 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
     _cycle_parser(sub, common)
     _sensitivity_parser(sub, common)
     _optimize_parser(sub, common)
+    _optimal_load_parser(sub, common)
     return parser
 
 
@@ -814,6 +815,89 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         print_summary(rows)
         for f in files:
             print(f"figure: {f}")
+    return EXIT_OK if r.converged else EXIT_FAILED
+
+
+# -- optimal-load -----------------------------------------------------------------
+def _optimal_load_parser(sub, common) -> None:
+    """The ``optimal-load`` subcommand's options."""
+    sp = sub.add_parser("optimal-load", parents=[common],
+                        help="the generator force that maximizes the cycle's power",
+                        description="Optimal control of the generator force u(t) (u v >= 0, "
+                                    "|u| <= u_max) over the periodic cycle by direct "
+                                    "collocation, against the passive load c_e v.")
+    sp.add_argument("--u-max", dest="u_max", required=True, metavar="N",
+                    help="bound of the generator force, N")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="right turning point, m (default +x_s)")
+    sp.add_argument("--n-intervals", dest="n_intervals", default="40", metavar="N",
+                    help="collocation intervals per stroke, a multiple of 4 (default 40)")
+    sp.add_argument("--gains", default=None, metavar="U1,U2,...",
+                    help="also the power gain at these force bounds, N (comma-separated)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/optimal_load.<format>: force vs time and position")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_optimal_load)
+
+
+def cmd_optimal_load(args: argparse.Namespace) -> int:
+    """``linear-engine optimal-load``: the optimal generator force and its power gain."""
+    from .cycle_solvers import solve_cycle
+    from .optimal_control import optimal_load
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    u_max = parse_float("u_max", args.u_max)
+    n = parse_float("n_intervals", args.n_intervals)
+    if n != int(n):
+        raise ParameterError("n_intervals", args.n_intervals, "must be a multiple of 4, >= 8")
+    gains = [] if args.gains is None else [parse_float("gains", g) for g in args.gains.split(",")]
+    for g in gains:
+        if not g > 0:
+            raise ParameterError("gains", g, "must be force bounds > 0 (N)")
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    x_l, x_r = num("x_l", args.x_l), num("x_r", args.x_r)
+    if not (isinstance(u_max, float) and u_max > 0):
+        raise ParameterError("u_max", u_max, "must be a finite number > 0 (N)")
+    passive = solve_cycle(p, free="c_e", x_l=x_l, x_r=x_r)
+    if not passive.converged:
+        _print_error(f"no passive design holds this stroke: {passive.message}")
+        return EXIT_FAILED
+    r = optimal_load(p, u_max, x_l=x_l, x_r=x_r, n_intervals=int(n), passive=passive)
+    curve = [optimal_load(p, g, x_l=x_l, x_r=x_r, n_intervals=int(n), passive=passive)
+             for g in gains]
+    plot_file = None
+    if plot_dir is not None and r.converged:
+        from .optimization_figures import optimal_load_figure
+        plot_file = optimal_load_figure(r, plot_dir / "optimal_load", args.fmt, passive=passive,
+                                        curve=[c for c in curve if c.converged] or None)
+    if args.json:
+        doc = r.to_dict()
+        doc["gains"] = [{"u_max": c.u_max, "power": c.power, "gain": c.gain,
+                         "error_estimate": c.error_estimate, "converged": c.converged}
+                        for c in curve]
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
+    else:
+        rows = [("converged", "yes" if r.converged else f"NO ({r.cause})"),
+                ("u_max", f"{r.u_max:g} N"), ("lam", f"{r.lam:.10g}"),
+                ("t_power, t_return", f"{r.t_power * 1e3:.6g} ms, {r.t_return * 1e3:.6g} ms"),
+                ("frequency", f"{r.frequency:.6g} Hz"),
+                ("energy_out", f"{r.energy_out:.6g} J per cycle"),
+                ("power", f"{r.power:.6g} W (error estimate {r.error_estimate:.2g} W)"),
+                ("passive design", f"{r.passive_power:.6g} W (c_e = {r.passive_c_e:.6g} N s/m, "
+                                   f"lam = {r.passive_lam:.8g})"),
+                ("gain", f"{100 * r.gain:+.3f} %")]
+        rows += [(f"gain at u_max = {c.u_max:g} N",
+                  f"{100 * c.gain:+.3f} % ({c.power:.6g} W)" if c.converged else c.message)
+                 for c in curve]
+        rows += [("message", r.message)]
+        print_summary(rows)
+        if plot_file is not None:
+            print(f"figure: {plot_file}")
     return EXIT_OK if r.converged else EXIT_FAILED
 
 
