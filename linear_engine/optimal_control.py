@@ -35,7 +35,8 @@ import numpy as np
 
 from . import model
 from .params import EngineParams, ParameterError
-from .results import Cause, jsonable
+from .io import jsonable
+from .results import Cause
 
 __all__ = ["optimal_load", "OptimalLoadResult", "load_gain_curve"]
 
@@ -130,20 +131,12 @@ class OptimalLoadResult:
 
 
 def _collocation(n: int):
-    tau = np.append(0, ca.collocation_points(_DEGREE, "radau"))
-    C = np.zeros((_DEGREE + 1, _DEGREE + 1))
-    D = np.zeros(_DEGREE + 1)
-    B = np.zeros(_DEGREE + 1)
-    for j in range(_DEGREE + 1):
-        coeff = np.poly1d([1.0])
-        for r in range(_DEGREE + 1):
-            if r != j:
-                coeff *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
-        D[j] = coeff(1.0)
-        dp = np.polyder(coeff)
-        for r in range(_DEGREE + 1):
-            C[j, r] = dp(tau[r])
-        B[j] = np.polyint(coeff)(1.0)
+    """Radau nodes, derivative matrix and end weights (shared with the collocation solver),
+    and the quadrature weights ``B_j = integral of L_j over [0, 1]``."""
+    from .solvers.collocation import _nodes
+    tau, C, D = _nodes(_DEGREE, "radau")
+    V = np.vander(tau, increasing=True).T           # V[i, j] = tau_j^i
+    B = np.linalg.solve(V, 1.0 / np.arange(1, _DEGREE + 2))
     return tau, C, D, B
 
 
@@ -176,7 +169,7 @@ def _solve(p: EngineParams, u_max: float, x_l: float, x_r: float, n: int, guess:
             Xc = [X[:, i0 + j] for j in range(1, _DEGREE + 1)]
             Xall = [Xk] + Xc
             for j in range(1, _DEGREE + 1):
-                xp = sum(C[r, j] * Xall[r] for r in range(_DEGREE + 1))
+                xp = sum(C[r, j] * Xall[r] for r in range(_DEGREE + 1))   # C[r, j] = L_r'(tau_j)
                 xx, vv = xm * Xc[j - 1][0], v_ref * Xc[j - 1][1]
                 acc = (F(xx, vv, lam) - u_max * U[i]) / p.m_s
                 opti.subject_to(xp == h * ca.vertcat(vv / xm, acc / v_ref))

@@ -34,7 +34,8 @@ import numpy as np
 from .cycle import CycleFailure
 from .limits import IntegrationError
 from .params import EngineParams, ParameterError
-from .results import Cause, jsonable
+from .io import jsonable
+from .results import Cause
 from .sensitivities import (CYCLE_OUTPUTS, KEYS, STROKE_OUTPUTS, _PEAKS, cycle_point,
                             key_directions, outputs_of, stroke_point)
 from .stroke import SimOptions
@@ -415,29 +416,33 @@ class _Problem:
         return -1.0 if self.sense == "maximize" else 1.0
 
 
-class _Jac(ca.Callback):
-    def __init__(self, name, prob: _Problem, n, m, opts):
+class _Design(ca.Callback):
+    """The NLP's functions ``F(z)`` (``jac=False``) or their Jacobian (``jac=True``, inputs
+    ``z`` and the nominal output), from :meth:`_Problem.evaluate`."""
+
+    def __init__(self, name, prob: _Problem, n, m, opts, jac: bool = False):
         ca.Callback.__init__(self)
-        self.prob, self.n, self.m = prob, n, m
+        self.prob, self.n, self.m, self.jac = prob, n, m, jac
         self.construct(name, opts)
 
     def get_n_in(self):
-        return 2
+        return 2 if self.jac else 1
 
     def get_n_out(self):
         return 1
 
     def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.n, 1) if i == 0 else ca.Sparsity.dense(self.m, 1)
+        return ca.Sparsity.dense(self.n if i == 0 else self.m, 1)
 
     def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.m, self.n)
+        return ca.Sparsity.dense(self.m, self.n if self.jac else 1)
 
     def eval(self, arg):
         z = np.array(arg[0]).ravel()
-        out = self.prob.evaluate(z, jac=True)
-        J = out[1]
-        if J is None:
+        out = self.prob.evaluate(z, jac=self.jac)
+        if not self.jac:
+            return [ca.DM(out[0])]
+        if out[1] is None:
             return [ca.DM.nan(self.m, self.n)]
         key = tuple(z)
         if key != getattr(self.prob, "last_jac", None):     # grad_f and jac_g share a point
@@ -445,35 +450,13 @@ class _Jac(ca.Callback):
             self.prob.history.append(float(out[0][self.prob.n_res]))
             if self.prob.progress:
                 self.prob.progress(len(self.prob.history), out)
-        return [ca.DM(J)]
-
-
-class _F(ca.Callback):
-    def __init__(self, name, prob: _Problem, n, m, opts):
-        ca.Callback.__init__(self)
-        self.prob, self.n, self.m = prob, n, m
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 1
-
-    def get_n_out(self):
-        return 1
-
-    def get_sparsity_in(self, i):
-        return ca.Sparsity.dense(self.n, 1)
-
-    def get_sparsity_out(self, i):
-        return ca.Sparsity.dense(self.m, 1)
-
-    def eval(self, arg):
-        return [ca.DM(self.prob.evaluate(np.array(arg[0]).ravel(), jac=False)[0])]
+        return [ca.DM(out[1])]
 
     def has_jacobian(self):
-        return True
+        return not self.jac
 
     def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _Jac(name, self.prob, self.n, self.m, opts)
+        self._jac = _Design(name, self.prob, self.n, self.m, opts, jac=True)
         return self._jac
 
 
@@ -536,7 +519,7 @@ IPOPT_OPTIONS: dict = {}
 def _ipopt(prob: _Problem, z0, tol, max_iter):
     n = len(z0)
     m = prob.n_res + 1 + len(prob.cons)
-    F = _F("design", prob, n, m, {"enable_fd": False})
+    F = _Design("design", prob, n, m, {"enable_fd": False})
     z = ca.MX.sym("z", n)
     Fz = F(z)
     g = ca.vertcat(Fz[:prob.n_res], Fz[prob.n_res + 1:])

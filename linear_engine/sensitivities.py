@@ -439,7 +439,7 @@ class Sensitivity:
                 for o in self.outputs for k in self.keys]
 
     def to_dict(self) -> dict:
-        from .results import jsonable
+        from .io import jsonable
         return jsonable(dict(problem=self.problem, free=self.free, outputs=list(self.outputs),
                              keys=list(self.keys), values=self.values, params=self.params,
                              derivative={o: {k: self.derivative(o, k) for k in self.keys}

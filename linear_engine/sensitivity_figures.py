@@ -2,7 +2,7 @@
 respect to the keys, largest first.
 
 Takes a :class:`~linear_engine.sensitivities.Sensitivity` (never solves) and uses
-the style, sizes and atomic writing of :mod:`linear_engine.plotting`.
+the style, sizes and atomic writing of :mod:`linear_engine.plotting.style`.
 """
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import math
 from pathlib import Path
 
 from .params import ParameterError
-from .plotting import _COLORS, COLUMN_IN, _new_figure, _save, _styled
+from .plotting.style import COLORS, COLUMN_IN, new_figure, save, styled
 from .sensitivities import Sensitivity
 
 __all__ = ["tornado_figure", "tornado_figures"]
@@ -19,7 +19,7 @@ _UNITS = {"lam": "", "t_turn": "s", "frequency": "Hz", "power": "W", "efficiency
           "energy_out": "J", "c_e": "N s/m", "p_peak_l": "Pa", "v_peak": "m/s"}
 
 
-@_styled
+@styled
 def tornado_figure(s: Sensitivity, output: str, path, fmt: str | None = None,
                    n_keys: int = 10) -> Path:
     """Draw the elasticities ``(d out / d key)(key / out)`` of ``output`` as horizontal
@@ -42,11 +42,11 @@ def tornado_figure(s: Sensitivity, output: str, path, fmt: str | None = None,
     rows = [(k, e) for k, e in rows if abs(e) > 1e-6 * big]
     rows.sort(key=lambda r: abs(r[1]))
     rows = rows[-n_keys:]
-    fig = _new_figure(COLUMN_IN, 0.55 + 0.2 * max(len(rows), 1))
+    fig = new_figure(COLUMN_IN, 0.55 + 0.2 * max(len(rows), 1))
     ax = fig.subplots()
     names = [k for k, _ in rows]
     vals = [e for _, e in rows]
-    colors = [_COLORS[0] if e > 0 else _COLORS[1] for e in vals]
+    colors = [COLORS[0] if e > 0 else COLORS[1] for e in vals]
     ax.barh(range(len(rows)), vals, color=colors, height=0.7)
     ax.set_yticks(range(len(rows)), names)
     ax.axvline(0.0, color="0.3", lw=0.6)
@@ -60,7 +60,7 @@ def tornado_figure(s: Sensitivity, output: str, path, fmt: str | None = None,
     ax.set_xlabel(f"elasticity of {output}  (d ln {output} / d ln key)")
     ax.set_title(f"{s.problem}: {output} = {value:.5g}{(' ' + unit) if unit else ''}",
                  fontsize=7)
-    return _save(fig, path, fmt)
+    return save(fig, path, fmt)
 
 
 def tornado_figures(s: Sensitivity, folder, fmt: str = "png") -> list[Path]:
