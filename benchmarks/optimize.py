@@ -13,7 +13,8 @@ point simulated to its turning points, the Jacobian from forward sensitivities
 through both strokes; SR1 limited-memory Hessian), the "durations" formulation
 (stroke durations as unknowns too), and the baseline ``method="slsqp"`` (SciPy
 SLSQP, forward differences of plain simulations, step 1e-6). The same start, the
-same re-check. Each task's optimum is compared with SLSQP's (objective, keys).
+same re-check. ``n_sim`` counts cycles simulated, ``n_jac`` the Jacobian evaluations
+(sensitivities integrated along a cycle; SLSQP's finite differences are in ``n_sim``). Each task's optimum is compared with SLSQP's (objective, keys).
 
 Timing: a warm-up, then ``R`` interleaved rounds with the order rotated each round;
 median, min and max per task and ratio = median / SLSQP's median, with the min and
@@ -69,7 +70,7 @@ def main(argv=None) -> int:
         base, ref = times["slsqp"], res["slsqp"]
         out[name] = {k: {"converged": r.converged, "objective": r.objective, "varied": r.varied,
                          "binding": list(r.binding), "iterations": r.iterations,
-                         "n_sim": r.n_sim,
+                         "n_sim": r.n_sim, "n_jacobian": r.n_jacobian,
                          "objective_rel_diff_vs_slsqp": abs(r.objective - ref.objective)
                          / abs(ref.objective),
                          "keys_rel_diff_vs_slsqp": max(abs(r.varied[q] - ref.varied[q])
@@ -79,7 +80,7 @@ def main(argv=None) -> int:
     print(f"\nmaximize power on paper-eq3 (free c_e), {repeats} interleaved rounds; "
           "ratio = median time / SLSQP's [min-max of the per-round ratios]")
     head = ("problem", "method", "power W", "varied", "binding", "|dP|/P vs slsqp",
-            "|dkey|/key", "iter", "n_sim", "median s", "ratio")
+            "|dkey|/key", "iter", "n_sim", "n_jac", "median s", "ratio")
     rows = [head]
     for name, runs in out.items():
         for k, r in runs.items():
@@ -87,7 +88,7 @@ def main(argv=None) -> int:
                          ", ".join(f"{q}={v:.8g}" for q, v in r["varied"].items()),
                          " ".join(r["binding"]), C.fmt_e(r["objective_rel_diff_vs_slsqp"]),
                          C.fmt_e(r["keys_rel_diff_vs_slsqp"]), str(r["iterations"]),
-                         str(r["n_sim"]), f"{r['median_s']:.3f}",
+                         str(r["n_sim"]), str(r["n_jacobian"]), f"{r['median_s']:.3f}",
                          f"{r['ratio']:.3f} [{r['ratio_round_min']:.3f}-"
                          f"{r['ratio_round_max']:.3f}]"))
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]

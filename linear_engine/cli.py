@@ -810,7 +810,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         rows.append(("binding", ", ".join(f"{b} (d {r.objective_name}/d bound = "
                                           f"{r.multipliers[b]:.4g})" if b in r.multipliers
                                           else b for b in r.binding) or "none"))
-        rows += [("iterations", str(r.iterations)), ("n_sim", str(r.n_sim)),
+        rows += [("iterations", str(r.iterations)),
+                 ("n_sim", f"{r.n_sim} cycles, {r.n_jacobian} Jacobians"),
                  ("time", f"{r.time_s:.3f} s"), ("message", r.message)]
         print_summary(rows)
         for f in files:

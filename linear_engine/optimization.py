@@ -83,7 +83,11 @@ class OptimizationResult:
         objective moves per unit of the bound (objective's unit per the bound's).
     iterations : int
     n_sim : int
-        Cycles (or strokes) simulated, the re-check included.
+        Cycles (or strokes) simulated, the re-check included (the durations
+        formulation: fixed-horizon cycles).
+    n_jacobian : int
+        Jacobian evaluations: the sensitivity equations integrated along a cycle
+        (counted in ``n_sim`` only when the cycle was not simulated already).
     time_s : float
     converged : bool
         The method stopped at an optimum, the re-check solve of the optimal design
@@ -112,6 +116,7 @@ class OptimizationResult:
     multipliers: dict
     iterations: int
     n_sim: int
+    n_jacobian: int
     time_s: float
     converged: bool
     cause: str
@@ -211,6 +216,7 @@ class _Problem:
             self.names += ["T1", "T2"] if problem == "cycle" else ["T1"]
             start = list(start) + list(durations)
         self.n_sim = 0
+        self.n_jacobian = 0         # sensitivity integrations (both strokes) for Jacobians
         self.t_guess = None
         self.cache: dict = {}
         self.errors: list = []
@@ -252,6 +258,7 @@ class _Problem:
             return out
         # a point simulated already: only its sensitivities remain to integrate
         run = hit[3] if hit is not None and len(hit) > 3 else None
+        self.n_jacobian += bool(jac)
         try:
             q, lam, x_l, x_r = self.design(z)
             self.n_sim += run is None
@@ -320,6 +327,7 @@ class _Problem:
         if not (np.all(Ts > 0) and lam > 0):
             return nan
         self.n_sim += 1
+        self.n_jacobian += bool(jac)
         pv = list(q.resolved().values())
         keydirs = tuple(d for d in self.dirs)
         dirs = keydirs + tuple(self.names[self.n_keys:])
@@ -819,7 +827,8 @@ def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol)
         lam=float(outputs.get("lam", lam)), free=prob.free,
         varied={k: float(getattr(q, k)) for k in prob.vary}, outputs=outputs,
         constraints=achieved, binding=tuple(binding), multipliers=mult, iterations=iters,
-        n_sim=prob.n_sim, time_s=time.perf_counter() - t0, converged=converged,
+        n_sim=prob.n_sim, n_jacobian=prob.n_jacobian, time_s=time.perf_counter() - t0,
+        converged=converged,
         cause=cause.value, message=message,
         history=tuple(float(prob.sense_sign * h * obj_scale) for h in prob.history),
         check=check)
