@@ -6,7 +6,9 @@ finite-difference gradients, on the same cycle problems (two varied keys each).
 Problems (paper-eq3, maximize power, free c_e, turning points -+x_s):
 
 1. vary x_m in [0.024, 0.05], m_s in [1, 5]; p_peak_l <= 1e7 Pa (the issue's example);
-2. vary x_m in [0.024, 0.05], q_in in [10, 40]; p_peak_l <= 4e6 Pa.
+2. vary x_m in [0.024, 0.05], q_in in [10, 40]; p_peak_l <= 4e6 Pa;
+3. (scaling, not in the target) four varied keys x_m, m_s, b_l, q_in with p_peak_l <= 1e7 Pa
+   and v_peak <= 8 m/s.
 
 Tasks: ``le.optimize(..., method="ipopt")`` (the default "events" formulation: each
 point simulated to its turning points, the Jacobian from forward sensitivities
@@ -41,7 +43,13 @@ PROBLEMS = {
     "x_m, q_in; p_peak_l <= 4e6": dict(maximize="power", vary={"x_m": (0.024, 0.05),
                                                                 "q_in": (10.0, 40.0)},
                                        constraints={"p_peak_l": ("<=", 4e6)}),
+    # scaling: four varied keys (finite differences cost n + 1 cycles a gradient)
+    "4 keys; p_peak_l <= 1e7, v_peak <= 8": dict(
+        maximize="power", vary={"x_m": (0.024, 0.05), "m_s": (1.0, 5.0), "b_l": (0.03, 0.06),
+                                "q_in": (10.0, 40.0)},
+        constraints={"p_peak_l": ("<=", 1e7), "v_peak": ("<=", 8.0)}),
 }
+TARGETED = tuple(PROBLEMS)[:2]      # the target is on two varied keys
 
 
 def spread(times, base) -> dict:
@@ -94,8 +102,8 @@ def main(argv=None) -> int:
     widths = [max(len(r[i]) for r in rows) for i in range(len(head))]
     for r in rows:
         print("  ".join(c.ljust(w) for c, w in zip(r, widths)))
-    worst = max(runs["ipopt"]["ratio"] for runs in out.values())
-    print(f"target ipopt <= {TARGET} x slsqp: worst problem {worst:.3f} -> "
+    worst = max(runs["ipopt"]["ratio"] for name, runs in out.items() if name in TARGETED)
+    print(f"target ipopt <= {TARGET} x slsqp (two varied keys): worst problem {worst:.3f} -> "
           f"{'PASS' if worst <= TARGET else 'MISS'}")
     agree = all(r["converged"] and r["objective_rel_diff_vs_slsqp"] <= 1e-7
                 for runs in out.values() for r in runs.values())
