@@ -653,6 +653,14 @@ def cmd_cycle(args: argparse.Namespace) -> int:
 
 
 # -- sensitivity --------------------------------------------------------------------
+def _target_args(sp) -> None:
+    """``--x-l``/``--x-r``: the cycle's turning points (sensitivity, optimize, optimal-load)."""
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+
+
 def _sensitivity_parser(sub, common) -> None:
     """The ``sensitivity`` subcommand's options."""
     sp = sub.add_parser("sensitivity", parents=[common],
@@ -664,10 +672,7 @@ def _sensitivity_parser(sub, common) -> None:
                     help="the stroke (lam with x_max = x_s) or the cycle's design (default stroke)")
     sp.add_argument("--free", default="c_e", metavar="KEY",
                     help="the cycle's free key (default c_e)")
-    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
-                    help="the cycle's left turning point, m (default -x_s)")
-    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
-                    help="the cycle's right turning point, m (default +x_s)")
+    _target_args(sp)
     sp.add_argument("--outputs", default=None, metavar="A,B",
                     help="outputs to differentiate, comma-separated (default lam,t_turn for "
                          "the stroke; lam,<free>,frequency,power,efficiency for the cycle)")
@@ -736,10 +741,7 @@ def _optimize_parser(sub, common) -> None:
                     help="the periodic cycle (default; recommended) or the single stroke")
     sp.add_argument("--free", default="c_e", metavar="KEY",
                     help="the cycle's free key (default c_e)")
-    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
-                    help="the cycle's left turning point, m (default -x_s)")
-    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
-                    help="the cycle's right turning point, m (default +x_s)")
+    _target_args(sp)
     sp.add_argument("--method", default="ipopt", choices=("ipopt", "slsqp"),
                     help="ipopt (exact first derivatives; default) or slsqp (finite differences)")
     sp.add_argument("--plot", metavar="DIR",
@@ -829,10 +831,7 @@ def _optimal_load_parser(sub, common) -> None:
                                     "collocation, against the passive load c_e v.")
     sp.add_argument("--u-max", dest="u_max", required=True, metavar="N",
                     help="bound of the generator force, N")
-    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
-                    help="left turning point, m (default -x_s)")
-    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
-                    help="right turning point, m (default +x_s)")
+    _target_args(sp)
     sp.add_argument("--n-intervals", dest="n_intervals", default="40", metavar="N",
                     help="collocation intervals per stroke, a multiple of 4 (default 40)")
     sp.add_argument("--gains", default=None, metavar="U1,U2,...",

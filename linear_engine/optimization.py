@@ -281,8 +281,7 @@ class _Problem:
             res = [(pt.y["x_r"] - x_r) / q.x_s, (pt.y["x_l_next"] - x_l) / q.x_s]
         else:
             res = [(pt.y["x_max"] - q.x_s) / q.x_s]
-        f = np.array(res + [self.sense_sign * vals[self.obj] / self.obj_scale]
-                     + [(vals[c] - v) / abs(v) for c, (op, v) in self.cons.items()])
+        f = self._scaled(res, vals)
         J = None
         if jac:
             J = np.zeros((len(f), len(self.names)))
@@ -297,8 +296,7 @@ class _Problem:
                     dres = [(pt.dy["x_r"] @ e - t_r) / q.x_s, (pt.dy["x_l_next"] @ e - ex) / q.x_s]
                 else:
                     dres = [(pt.dy["x_max"] @ e - (1.0 if name == "x_s" else 0.0)) / q.x_s]
-                col = dres + [self.sense_sign * (der[self.obj] @ e) / self.obj_scale] + \
-                    [(der[c] @ e) / abs(v) for c, (op, v) in self.cons.items()]
+                col = dres + self._scaled_outputs({k: der[k] @ e for k in der})
                 # residuals scaled by x_s: varying x_s also moves the scale
                 if name == "x_s":
                     for i in range(self.n_res):
@@ -391,8 +389,7 @@ class _Problem:
             targets = [q.x_s, 0.0]
         pt = Point(y, dy, dirs, theta, None)
         vals, der = outputs_of(self.problem, pt)
-        f = np.array(res + [self.sense_sign * vals[self.obj] / self.obj_scale]
-                     + [(vals[c] - v) / abs(v) for c, (op, v) in self.cons.items()])
+        f = self._scaled(res, vals)
         J = None
         if jac:
             J = np.zeros((len(f), len(self.names)))
@@ -413,11 +410,22 @@ class _Problem:
                     col = [c / q.x_s - f[i] / q.x_s for i, c in enumerate(col)]
                 else:
                     col = [c / q.x_s for c in col]
-                col += [self.sense_sign * (der[self.obj] @ e) / self.obj_scale] + \
-                    [(der[c] @ e) / abs(v) for c, (op, v) in self.cons.items()]
+                col += self._scaled_outputs({k: der[k] @ e for k in der})
                 J[:, j] = np.array(col) * self.scale[j]
         del targets
         return (f, J, vals, None)
+
+    def _scaled_outputs(self, d: dict) -> list:
+        """Objective and constraints (or their derivatives) as the NLP scales them."""
+        return [self.sense_sign * d[self.obj] / self.obj_scale] + \
+            [d[c] / abs(v) for c, (op, v) in self.cons.items()]
+
+    def _scaled(self, res: list, vals: dict) -> np.ndarray:
+        """``F(z)``: the residuals, the objective, the constraints minus their values."""
+        out = self._scaled_outputs(vals)
+        for i, (op, v) in enumerate(self.cons.values()):
+            out[1 + i] -= v / abs(v)
+        return np.array(res + out)
 
     @property
     def sense_sign(self) -> float:
