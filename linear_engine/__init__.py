@@ -30,3 +30,12 @@ __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]
 __version__ = "0.1.0"
+from .sensitivities import Sensitivity, sensitivity
+
+__all__ += ["sensitivity", "Sensitivity"]
+from .optimization import OptimizationResult, optimize
+
+__all__ += ["optimize", "OptimizationResult"]
+from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
+
+__all__ += ["optimal_load", "OptimalLoadResult", "load_gain_curve"]
