@@ -14,8 +14,11 @@ from .comparison import Comparison, compare
 from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
 from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 from .limits import IntegrationError
+from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
+from .optimization import OptimizationResult, optimize
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import Cause, Iterate, SolveResult
+from .sensitivities import Sensitivity, sensitivity
 from .solvers import METHODS, options_of, solve
 from .stroke import SimOptions, SimResult, simulate
 from .sweeps import SweepTable, parse_grid, read_sweep, sweep
@@ -28,14 +31,7 @@ __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
            "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
-           "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]
-__version__ = "0.1.0"
-from .sensitivities import Sensitivity, sensitivity
-
-__all__ += ["sensitivity", "Sensitivity"]
-from .optimization import OptimizationResult, optimize
-
-__all__ += ["optimize", "OptimizationResult"]
-from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
-
-__all__ += ["optimal_load", "OptimalLoadResult", "load_gain_curve"]
+           "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS",
+           "sensitivity", "Sensitivity", "optimize", "OptimizationResult",
+           "optimal_load", "OptimalLoadResult", "load_gain_curve"]
+__version__ = "0.2.0"

@@ -747,7 +747,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
         raise
     files = []
     if plot_dir is not None:
-        from .sensitivity_figures import tornado_figures
+        from .plotting import tornado_figures
         files = tornado_figures(s, plot_dir, args.fmt)
     if args.json:
         doc = s.to_dict()
@@ -835,10 +835,10 @@ def cmd_optimize(args: argparse.Namespace) -> int:
                  options=sim_options(args))
     files = []
     if plot_dir is not None and r.history:
-        from .optimization_figures import history_figure
+        from .plotting import history_figure
         files.append(history_figure(r, plot_dir / "history", args.fmt))
         if r.problem == "cycle" and r.check is not None and r.check.t.size >= 3:
-            from .cycle_figures import cycle_figure
+            from .plotting import cycle_figure
             files.append(cycle_figure(r.check, EngineParams.from_dict(r.optimum),
                                       plot_dir / "cycle", args.fmt))
     q = EngineParams.from_dict(r.optimum)
@@ -917,7 +917,7 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
              for g in gains]
     plot_file = None
     if plot_dir is not None and r.converged:
-        from .optimization_figures import optimal_load_figure
+        from .plotting import optimal_load_figure
         plot_file = optimal_load_figure(r, plot_dir / "optimal_load", args.fmt, passive=passive,
                                         curve=[c for c in curve if c.converged] or None)
     if args.json:

@@ -276,7 +276,6 @@ class _Problem:
             self.cache[key] = out
             return out
         vals, der = outputs_of(self.problem, pt)
-        names = [self.obj, *self.cons]
         if self.problem == "cycle":
             res = [(pt.y["x_r"] - x_r) / q.x_s, (pt.y["x_l_next"] - x_l) / q.x_s]
         else:
@@ -314,7 +313,7 @@ class _Problem:
         (``T1``, ``T2`` unknowns), residuals ``x(T1) - x_R*``, ``v(T1) T1``, ``x(T2) - x_L``,
         ``v(T2) T2`` (scaled by ``x_s``); derivatives by the strokes' sensitivity equations
         (:func:`~linear_engine.sensitivities._eval`), the return stroke's start chained."""
-        from .sensitivities import _K0, _LAM, _T, _X0, _XL, _eval, _theta_cols, Point
+        from .sensitivities import _T, _X0, _eval, _theta_cols, Point
         nan = (np.full(self.n_res + 1 + len(self.cons), math.nan), None, {}, None)
         try:
             q, lam, x_l, x_r = self.design(z)
@@ -746,7 +745,6 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
 
 
 def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol):
-    from .cycle_solvers import solve_cycle
     from .solvers import solve
 
     cause = None

@@ -9,9 +9,9 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from .params import ParameterError
-from .plotting.style import COLORS, COLUMN_IN, new_figure, save, styled
-from .sensitivities import Sensitivity
+from ..params import ParameterError
+from .style import COLORS, COLUMN_IN, new_figure, save, styled
+from ..sensitivities import Sensitivity
 
 __all__ = ["tornado_figure", "tornado_figures"]
 

@@ -9,8 +9,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .params import ParameterError
-from .plotting.style import COLORS, COLUMN_IN, new_figure, plain_log_ticks, save, styled
+from ..params import ParameterError
+from .style import COLORS, COLUMN_IN, new_figure, plain_log_ticks, save, styled
 
 __all__ = ["history_figure", "optimal_load_figure"]
 
