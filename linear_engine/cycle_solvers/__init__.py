@@ -27,10 +27,10 @@ __all__ = ["solve_cycle", "operating_point", "CYCLE_METHODS", "OPERATING_METHODS
            "DEFAULT_CYCLE_TOL"]
 
 #: Methods of the design problem, and of the operating point.
-CYCLE_METHODS = ("newton", "ipopt", "shooting", "scipy")
+CYCLE_METHODS = ("newton", "ipopt", "shooting", "collocation", "scipy")
 OPERATING_METHODS = ("newton", "ipopt", "shooting", "scipy", "march")
 _MODULES = {"newton": "newton", "ipopt": "ipopt", "shooting": "shooting",
-            "scipy": "scipy_baseline", "march": "march"}
+            "collocation": "collocation", "scipy": "scipy_baseline", "march": "march"}
 
 #: Default tolerance on the residuals (turning points), m: as for the stroke (``solve``),
 #: about 10x the integrator's accuracy; a looser tol leaves ill-conditioned keys (q_in)
@@ -164,7 +164,10 @@ def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0
         fields = cycle_outputs(p, run)
     else:
         residual = (math.nan,) * (2 if problem == "design" else 1)
-    converged = run is not None and max(abs(r) for r in residual) <= prob.tol
+    # a discretization whose own error estimate exceeds tol is not converged, even where
+    # the re-check happens to pass
+    converged = run is not None and max(abs(r) for r in residual) <= prob.tol \
+        and out.cause != Cause.DISCRETIZATION
     if converged and problem == "design" and not p.lam_min <= out.lam <= p.lam_max:
         # a periodic orbit, but outside the bounds the problem states
         converged, cause = False, Cause.NO_PERIODIC_ORBIT
@@ -231,13 +234,15 @@ def solve_cycle(p: EngineParams, free: str = "c_e", x_l: float | None = None,
     start : float, optional
         Start of the free key; default its value in ``p``, or where that is 0 an
         estimate from the energy invariant.
-    method : {"newton", "scipy"}
+    method : {"newton", "ipopt", "shooting", "collocation", "scipy"}
     tol : float
         Tolerance on ``|x_R - x_r|`` and ``|x_L' - x_l|``, m.
     options : SimOptions, optional
         Integrator options (of the library's cycle simulation and the re-check).
     **method_options
-        ``max_iter`` (newton).
+        ``max_iter`` (newton, ipopt, shooting); ``n_mesh``, ``degree``, ``max_mesh``,
+        ``max_iter``, ``hessian`` (collocation, see
+        :class:`~linear_engine.cycle_solvers.collocation.Options`).
 
     Returns
     -------
@@ -267,6 +272,8 @@ def solve_cycle(p: EngineParams, free: str = "c_e", x_l: float | None = None,
     if start is not None:
         check_positive("start", start)
     for key in method_options:
+        if method == "collocation" and key in mod.OPTION_KEYS:
+            continue        # checked by its Options
         if key != "max_iter" or method not in ("newton", "ipopt", "shooting"):
             raise ParameterError(key, method_options[key],
                                  f"unknown option of method {method!r}")
