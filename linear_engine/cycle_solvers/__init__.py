@@ -207,6 +207,7 @@ _ADVICE = {
     "finds unstable points too",
     Cause.DIVERGED: "start closer (lam0, start, x_l0) or use another method",
     Cause.MAX_ITERATIONS: "raise the iteration limit or start closer",
+    Cause.DISCRETIZATION: "raise max_mesh or degree, or loosen tol",
     Cause.TOL_NOT_RESOLVABLE: "loosen tol or tighten the integrator (--sim rtol=1e-13)",
     Cause.INTEGRATOR_FAILURE: "tighten or loosen the integrator options (--sim), or start "
     "from another point",

@@ -39,6 +39,9 @@ outcome is ``Cause.DISCRETIZATION`` with the estimate and the mesh it would
 take (extrapolated with the measured rate). The dispatcher re-checks the
 answer by simulating the cycle, as for every method.
 
+``info["orbit"]`` is the collocated orbit at its points (``t, x, v``);
+``info["discretization_error"]`` the last estimate, m.
+
 History: the start cycle (simulated), then ``(lam, key)`` of every mesh's
 solve (``x_r``, ``x_l_next`` nan: a collocated orbit is not a simulation).
 The built solvers are cached: not thread-safe.
@@ -221,7 +224,7 @@ def _solve(tr: _Transcription, prob: CycleProblem, refs, guess: dict) -> dict:
     vs = np.array([np.concatenate([[0.0], zz[ph, :, 1], [0.0]]) for ph in range(2)])
     status = st.get("return_status", "unknown")
     return {"lam": float(w[0]), "k": float(w[1] * k_ref), "T": w[2:4] * np.asarray(T_ref),
-            "xs": xs, "vs": vs, "resid": resid, "status": status,
+            "xs": xs, "vs": vs, "tau": tr.tau, "resid": resid, "status": status,
             "iterations": int(st.get("iter_count", 0)),
             # nlpsol does not raise on failure: check the status and the residual ourselves
             "ok": bool(st.get("success", False)) and resid <= 1e-8}
@@ -229,8 +232,18 @@ def _solve(tr: _Transcription, prob: CycleProblem, refs, guess: dict) -> dict:
 
 def _on_mesh(tau_from: np.ndarray, sol: dict, tau_to: np.ndarray) -> dict:
     """``sol`` interpolated (linearly, a warm start) from one mesh's points to another's."""
-    return dict(sol, xs=np.array([np.interp(tau_to, tau_from, s) for s in sol["xs"]]),
+    return dict(sol, tau=tau_to, xs=np.array([np.interp(tau_to, tau_from, s) for s in sol["xs"]]),
                 vs=np.array([np.interp(tau_to, tau_from, s) for s in sol["vs"]]))
+
+
+def _orbit(prob: CycleProblem, s: dict) -> dict:
+    """The collocated orbit at its points: ``t`` (s), ``x`` (m), ``v`` (m/s), the return
+    phase after the power phase (its first point, ``x_R`` at rest, not repeated)."""
+    T1, T2 = (float(v) for v in s["T"])
+    xm, tau = prob.p.x_m, s["tau"]
+    return {"t": np.concatenate([tau * T1, T1 + tau[1:] * T2]),
+            "x": np.concatenate([s["xs"][0], s["xs"][1, 1:]]) * xm,
+            "v": np.concatenate([s["vs"][0] / T1, s["vs"][1, 1:] / T2]) * xm}
 
 
 def _first_guess(prob: CycleProblem, run, lam: float, k: float, tau: np.ndarray) -> dict:
@@ -270,8 +283,9 @@ def design(prob: CycleProblem, lam0: float, start: float, **options) -> CycleOut
 
     def outcome(s, failure=None, cause=None):
         history.append(CycleIterate(s["lam"], s["k"], prob.x_l, math.nan, math.nan))
-        info.update(n_mesh=meshes[-1], T_1=float(s["T"][0]), T_2=float(s["T"][1]),
-                    ipopt_status=s["status"], collocation_residual=s["resid"])
+        T1, T2 = (float(v) for v in s["T"])
+        info.update(n_mesh=meshes[-1], T_1=T1, T_2=T2, ipopt_status=s["status"],
+                    collocation_residual=s["resid"], orbit=_orbit(prob, s))
         lam = min(max(s["lam"], prob.p.lam_min), prob.p.lam_max)   # IPOPT relaxes bounds
         return CycleOutcome(lam, max(s["k"], 0.0), prob.x_l, iters, history, failure, cause,
                             info=info)
@@ -293,11 +307,10 @@ def design(prob: CycleProblem, lam0: float, start: float, **options) -> CycleOut
                 need = n * 2 ** math.ceil(math.log(prob.tol / ests[-1]) / math.log(rate))
                 what = (f"error estimate {ests[-1]:.3g} m > tol = {prob.tol:g} m on "
                         f"{n} intervals per phase (cap max_mesh = {opts.max_mesh}); about "
-                        f"{need} intervals per phase would be needed: raise max_mesh or "
-                        "degree, or loosen tol")
+                        f"{need} intervals per phase would be needed")
             else:
                 what = (f"no error estimate: a mesh of 2 n_mesh = {2 * n} intervals per phase "
-                        f"exceeds the cap max_mesh = {opts.max_mesh}; raise max_mesh")
+                        f"exceeds the cap max_mesh = {opts.max_mesh}")
             return outcome(sol, what, Cause.DISCRETIZATION)
         fine_tr = _transcription(prob.free, 2 * n, opts.degree, opts.hessian, opts.max_iter)
         fine = _solve(fine_tr, prob, refs, _on_mesh(tr.tau, sol, fine_tr.tau))
