@@ -109,6 +109,16 @@ def test_limited_memory_hessian_agrees():
     assert abs(r.free_value - n.free_value) <= 1e-6 * n.free_value
 
 
+def test_failures_say_so():
+    bdc = CASES["bdc"][0]
+    r = le.solve_cycle(bdc.replace(lam_max=1.3), method="collocation", tol=TOL, lam0=1.2)
+    assert not r.converged and r.cause == "no_periodic_orbit" and "lam_max" in r.message
+    r = le.solve_cycle(bdc, method="collocation", tol=TOL, max_iter=1)
+    assert not r.converged and r.cause == "max_iterations" and "IPOPT" in r.message
+    with pytest.raises(ParameterError):             # design only
+        le.operating_point(bdc, 1.4, method="collocation")
+
+
 @pytest.mark.parametrize("opt", [dict(degree=0), dict(degree=10), dict(n_mesh=1),
                                  dict(max_mesh=5), dict(hessian="bfgs"), dict(foo=1),
                                  dict(max_iter=0)])

@@ -291,10 +291,17 @@ def design(prob: CycleProblem, lam0: float, start: float, **options) -> CycleOut
                             info=info)
 
     def not_solved(s):
-        cause = Cause.MAX_ITERATIONS if s["status"] == "Maximum_Iterations_Exceeded" else \
-            Cause.SOLVER_FAILURE
-        return outcome(s, f"IPOPT returned {s['status']} on {meshes[-1]} intervals per phase "
-                       f"(collocation residual {s['resid']:.3g})", cause)
+        p = prob.p
+        what = (f"IPOPT returned {s['status']} on {meshes[-1]} intervals per phase "
+                f"(collocation residual {s['resid']:.3g})")
+        if min(abs(s["lam"] - p.lam_min), abs(s["lam"] - p.lam_max)) <= 1e-6 * s["lam"]:
+            return outcome(s, what + f" with lam = {s['lam']:.6g} at a bound of [lam_min, "
+                           f"lam_max] = [{p.lam_min!r}, {p.lam_max!r}]", Cause.NO_PERIODIC_ORBIT)
+        if s["k"] <= 1e-6 * start:
+            return outcome(s, what + f" with {prob.free} = {s['k']:.3g} at its bound",
+                           Cause.FREE_KEY_OUT_OF_BOUNDS)
+        return outcome(s, what, Cause.MAX_ITERATIONS
+                       if s["status"] == "Maximum_Iterations_Exceeded" else Cause.SOLVER_FAILURE)
 
     if not sol["ok"]:
         return not_solved(sol)
