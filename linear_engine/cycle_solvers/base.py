@@ -92,6 +92,18 @@ def try_run(prob: CycleProblem, *args, **kw) -> tuple[CycleRun | None, CycleFail
         return None, CycleFailure(Cause.FREE_KEY_OUT_OF_BOUNDS, f"a trial point is invalid: {exc}")
 
 
+def start_cycle(prob: CycleProblem, lam0: float, start: float,
+                history: list) -> tuple[CycleRun | None, CycleOutcome | None]:
+    """The design's start cycle at ``(lam0, start)``, recorded in ``history``; on failure
+    ``(None, the outcome that reports it)``."""
+    run, err = try_run(prob, lam0, start)
+    if err:
+        return None, CycleOutcome(lam0, start, prob.x_l, 0, history,
+                                  f"at the start: {err.reason}", err.cause)
+    history.append(CycleIterate(lam0, start, prob.x_l, run.x_r, run.x_l_next))
+    return run, None
+
+
 def max_abs(r) -> float:
     return float(np.max(np.abs(r)))
 

@@ -61,15 +61,12 @@ from ..cycle import CycleIterate
 from ..limits import HEAD_GAP
 from ..params import ParameterError, check_int, kick_head
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem, try_run
+# as for the stroke: Radau IIA nodes and matrix; T_i within a factor _T_RANGE of the start
+# cycle's stroke times; positions within _X_MARGIN of the way from the targets to the heads
+from ..solvers.collocation import _T_RANGE, _X_MARGIN, _nodes
+from .base import CycleOutcome, CycleProblem, start_cycle, try_run
 
 __all__ = ["Options", "design"]
-
-#: T_1, T_2 may move this factor either way from the start cycle's stroke times.
-_T_RANGE = 50.0
-#: Position bounds: halfway from the targets to the heads (inactive at the answer).
-_X_MARGIN = 0.5
-
 
 @dataclasses.dataclass(frozen=True)
 class Options:
@@ -113,19 +110,6 @@ class Options:
 OPTION_KEYS = tuple(f.name for f in dataclasses.fields(Options))
 
 
-def _radau(degree: int):
-    """Local nodes [0, c_1..c_d] and the derivative matrix C (C[j, r] = L_j'(tau_r))."""
-    tau = np.array([0.0] + list(ca.collocation_points(degree, "radau")))
-    C = np.zeros((degree + 1, degree + 1))
-    for j in range(degree + 1):
-        L = np.poly1d([1.0])
-        for r in range(degree + 1):
-            if r != j:
-                L *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
-        C[j] = np.polyder(L)(tau)
-    return tau, C
-
-
 @dataclasses.dataclass(frozen=True, eq=False)
 class _Transcription:
     """One built NLP: ``w = [lam, k/k_ref, T_1/T_1ref, T_2/T_2ref, power states,
@@ -150,7 +134,7 @@ def _transcription(free: str, n_mesh: int, degree: int, hessian: str,
     lam, khat, That = ca.SX.sym("lam"), ca.SX.sym("khat"), ca.SX.sym("That", 2)
     # The model with the free key an unknown of the NLP.
     Q = types.SimpleNamespace(**{**vars(P), free: khat * k_ref})
-    root, C = _radau(degree)
+    root, C, _ = _nodes(degree, "radau")
     h = 1.0 / n_mesh
     taus = np.concatenate([[0.0]] + [i * h + h * root[1:] for i in range(n_mesh)])
     n_free = len(taus) - 2
@@ -267,11 +251,9 @@ def design(prob: CycleProblem, lam0: float, start: float, **options) -> CycleOut
     fields of :class:`Options`."""
     opts = Options(**options)
     history: list = []
-    run, err = try_run(prob, lam0, start)
-    if err:
-        return CycleOutcome(lam0, start, prob.x_l, 0, history, f"at the start: {err.reason}",
-                            err.cause)
-    history.append(CycleIterate(lam0, start, prob.x_l, run.x_r, run.x_l_next))
+    run, failed = start_cycle(prob, lam0, start, history)
+    if failed:
+        return failed
     refs = (start, (run.t_power, run.t_return))
     n = opts.n_mesh
     tr = _transcription(prob.free, n, opts.degree, opts.hessian, opts.max_iter)

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..cycle import CycleIterate, _integrators
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem, try_run
+from .base import CycleOutcome, CycleProblem, start_cycle, try_run
 
 _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no directions)
 
@@ -75,11 +75,9 @@ def _solve(prob, G, u0, scale, history, lam, value, design, max_iter):
 
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) -> CycleOutcome:
     history: list = []
-    run, err = try_run(prob, lam0, start)
-    if err:
-        return CycleOutcome(lam0, start, prob.x_l, 0, history, f"at the start: {err.reason}",
-                            err.cause)
-    history.append(CycleIterate(lam0, start, prob.x_l, run.x_r, run.x_l_next))
+    run, failed = start_cycle(prob, lam0, start, history)
+    if failed:
+        return failed
     scale = np.array([lam0, start, run.t_power, run.t_return])
     G = residual_function(prob, True, scale)
     u, failure, iters = _solve(prob, G, np.ones(4), scale, history, lam0, start, True, max_iter)
