@@ -618,8 +618,8 @@ def _cycle_parser(sub, common) -> None:
                     help="find the operating point at --lam instead of a design")
     sp.add_argument("--lam", default=None, metavar="L", help="bore scale (--operating-point)")
     sp.add_argument("--method", default="newton", metavar="M",
-                    help="newton, ipopt, shooting, collocation or scipy; march too with --operating-point "
-                         "(default newton)")
+                    help="newton, ipopt, shooting, collocation or scipy; march too with "
+                         "--operating-point (default newton)")
     sp.add_argument("--tol", default=None, metavar="T",
                     help="tolerance on the turning points, m (default 1e-12)")
     sp.add_argument("--plot", metavar="DIR",
