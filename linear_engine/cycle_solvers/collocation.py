@@ -89,7 +89,7 @@ class Options:
 
     n_mesh: int = 10
     degree: int = 4
-    max_mesh: int = 160
+    max_mesh: int = 320
     max_iter: int = 200
     hessian: str = "exact"
 
