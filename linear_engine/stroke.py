@@ -10,9 +10,17 @@ The turning point is found without integrator events (docs/numerics.md):
 integrate on a grid until ``v`` changes sign from + to -, then Newton on the
 time ``d`` after the last grid point where ``v > 0`` (``dv/dt = F/m_s`` is
 known from the state, so each step is one short integration), and a final
-Taylor correction that needs no integration. ``dx_max/dlam`` comes from the
-energy balance at the turn, with quadratures of the kickback work and of the
-load energy's sensitivity.
+Taylor correction that needs no integration. The first chunk ends at the
+expected turning time (a nearby ``lam``'s, or an estimate), so that the turn
+lies in its last steps or just past its end, where Newton starts from the
+end state; a grid point that already lies within the Taylor step of the
+turn needs no Newton step at all.
+
+No quadratures: the work of every position force is closed form in ``x``,
+so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
+load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
+from the closed-form kickback work and ``dE_load/dlam = int 2 c_e v Sv dt``
+(a fifth state, integrated only when ``c_e > 0``).
 
 Where a stroke cannot be resolved in double precision it is reported, not
 integrated: a turn within ``HEAD_GAP x_m`` of the kickback head, a start that
@@ -129,10 +137,14 @@ class SimResult:
 
 # -- the integrator --------------------------------------------------------
 # Scaled state y = [x/x_m, v*T/x_m, Sx/x_m, Sv*T/x_m] over tau in [0, 1]:
-# every component is O(1) and the horizon T is a parameter.
+# every component is O(1) and the horizon T is a parameter. With a load and
+# sensitivities a fifth state accumulates dE_load/dlam = int 2 c_e v Sv dt, J
+# (as a state it measured faster than as a CVODES quadrature, which cost a
+# third of the call). Everything else the turn needs follows from the energy
+# balance in closed form (see _finish): no quadratures.
 
-@functools.lru_cache(maxsize=8)
-def _integrator(opts: SimOptions):
+def _ode(opts: SimOptions, load: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
+    """``(y, par, dy/dtau)`` of one scaled stroke, ``par = [lam, T, EngineParams values]``."""
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
@@ -140,18 +152,32 @@ def _integrator(opts: SimOptions):
     ds = ca.jtimes(f, z, s) + ca.jacobian(f, lam)              # sensitivity equations
     if not opts.sensitivities:
         ds = ca.SX.zeros(2)
-    y = ca.SX.sym("y", 4)
+    y = ca.SX.sym("y", _n_states(opts, load))
     unscale = ca.vertcat(P.x_m, P.x_m / T)
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
-                        ca.vertcat(unscale * y[:2], unscale * y[2:]))
-    x, v, sv = P.x_m * y[0], P.x_m * y[1] / T, P.x_m * y[3] / T
-    # Quadratures (d/dt): the load power c_e v^2 (energy_out); the kickback
-    # work at lam = 1, A P_r v; and the load energy's derivative in lam,
-    # 2 c_e v Sv. The last two give dx_max/dlam from the energy balance.
-    dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn,
-           "quad": T * ca.vertcat(P.c_e * v ** 2, model.area(P) * model.pressure_kick(P, x) * v,
-                                  2 * P.c_e * v * sv)}
+                        ca.vertcat(unscale * y[:2], unscale * y[2:4]))
+    if load and opts.sensitivities:
+        v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
+        dyn = ca.vertcat(dyn, T * 2 * P.c_e * v * sv)
+    return y, ca.vertcat(lam, T, pvec), dyn
+
+
+def _n_states(opts: SimOptions, load: bool) -> int:
+    return 5 if load and opts.sensitivities else 4
+
+
+@functools.lru_cache(maxsize=32)
+def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
+    """The grid and end-point integrators of one stroke, or of ``copies`` stacked
+    strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
+    y, par, dyn = _ode(opts, load)
+    if copies > 1:
+        one = ca.Function("stroke_rhs", [y, par], [dyn])
+        ny, npar = y.numel(), par.numel()
+        y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
+        dyn = ca.vec(one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies)))
+    dae = {"x": y, "p": par, "ode": dyn}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
@@ -185,28 +211,34 @@ class _Stroke:
 
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
-        self.pv = _values(p)
-        self.I, self.I_end, self.frac = _integrator(opts)
+        self.load = p.c_e > 0
+        self.I, self.I_end, self.frac = _integrator(opts, self.load)
+        self.ny = _n_states(opts, self.load)
+        # The parameter vector as one DM, only its T entry changed per call.
+        self.par = ca.DM([lam, 1.0] + _values(p))
         self.calls = 0
-        self.w0 = np.array([p.x0, 0.0, 0.0, 0.0])
+        self.w0 = self.start = np.zeros(self.ny)
+        self.start[0] = p.x0
 
     def accel(self, x, v):
         return float(model.force(self.p, x, v, self.lam)) / self.p.m_s
 
-    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
-        """Integrate from physical ``w0 = [x, v, Sx, Sv]`` over ``T`` seconds.
-
-        Returns times (n_grid,), states (4, n_grid) and the quadratures
-        (3, n_grid: load energy, kickback work at lam = 1, d(load energy)/dlam)
-        accumulated from ``w0`` on the output grid, or at the end only
-        (``end_only``).
-        """
+    def scale(self, T: float) -> np.ndarray:
         xm = self.p.x_m
-        sc = np.array([xm, xm / T, xm, xm / T])
+        return np.array([xm, xm / T, xm, xm / T, 1.0][:self.ny])
+
+    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
+        """Integrate from physical ``w0 = [x, v, Sx, Sv(, dE_load/dlam)]`` over ``T`` seconds.
+
+        Returns times (n_grid,) and states (ny, n_grid) on the output grid,
+        or at the end only (``end_only``).
+        """
+        sc = self.scale(T)
         self.calls += 1
         self.w0 = w0                # the last state integrated from (for failure reports)
+        self.par[1] = T
         try:
-            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=[self.lam, T] + self.pv)
+            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=self.par)
         except RuntimeError as exc:
             m = _CV_FLAG.search(str(exc))
             reason = m.group(0) if m else str(exc).splitlines()[-1]
@@ -217,7 +249,7 @@ class _Stroke:
         w = np.array(r["xf"]) * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
-        return (T if end_only else T * self.frac), w, np.array(r["qf"])
+        return (T if end_only else T * self.frac), w
 
 
 def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> float:
@@ -348,94 +380,179 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     """
     p, lam, opts = st.p, st.lam, st.opts
     N = opts.n_grid
-    w_start = np.array([p.x0, 0.0, 0.0, 0.0])
-    # Horizon of the first chunk: a little beyond the guess, or the estimate.
-    # A guess far below the stroke time would start with many short chunks,
-    # whose restarts lost accuracy in a fast start near the left head (x_max
-    # 5e-10 m off with t_guess = 1e-7 s for a 6 ms stroke): at least a
-    # quarter of the estimate, then.
-    estimate = _t_estimate(p, lam)
-    if t_guess and t_guess > 0 and math.isfinite(estimate) and estimate > 0:
-        t_guess = max(t_guess, 0.25 * estimate)
-    if not (t_guess and t_guess > 0):
-        t_guess = estimate
-        if not math.isfinite(t_guess) or t_guess <= 0:
-            # A free flight, or for a stroke too short for the estimate's grid
-            # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
-            # oscillation about the rest point: the free flight alone put the
-            # horizon at ~1e6 such periods and CVODES ran out of steps.
-            t_guess = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
-                          math.pi * math.sqrt(p.m_s / stiffness(p, lam, p.x0)))
-    T0 = 1.15 * t_guess
+    # The first chunk ends at the guess (a nearby lam's turning time) or at the
+    # estimate: near the turn, which then lies inside its last grid steps or
+    # just beyond its end (see _turn_after). A guess far below the stroke time
+    # would start with many short chunks, whose restarts lost accuracy in a
+    # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
+    # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
+    # estimate (only computed then).
+    estimate = None if t_guess and t_guess > 0 else _t_estimate(p, lam)
+    T0 = t_guess if estimate is None else estimate
+    if not math.isfinite(T0) or T0 <= 0:
+        # A free flight, or for a stroke too short for the estimate's grid
+        # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
+        # oscillation about the rest point: the free flight alone put the
+        # horizon at ~1e6 such periods and CVODES ran out of steps.
+        T0 = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
+                 math.pi * math.sqrt(p.m_s / stiffness(p, lam, p.x0)))
+    # Overdamped or nearly so at the rest point: no extrapolation past a chunk
+    # (v decays there without a turn; the chunks' creep test decides).
+    extrapolate = rest is None or rest[2] < NEAR_CRITICAL * rest[3]
     for _attempt in range(8):
-        ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros((3, 1))]
-        t_off, e_off, w0, T = 0.0, np.zeros((3, 1)), w_start, T0
-        for _chunk in range(60):
-            t, w, e = st.run(w0, T)
-            if np.max(w[0]) > x_head:
-                raise head_error(p, lam)
-            ts.append(t_off + t); ws.append(w); es.append(e_off + e)
-            down = np.nonzero(w[1] <= 0)[0]
-            if down.size:
-                break
-            if rest is not None and rest[1] > 0:
-                short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
-                if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
-                    raise creep_error(p, lam, rest)
-            t_off, e_off, w0, T = t_off + T, e_off + e[:, -1:], w[:, -1], 2 * T
-        else:
-            raise IntegrationError(lam, "no turning point found (v stayed > 0)")
-        t, w, e = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(es, axis=1)
-        k = np.nonzero(w[1, 1:] <= 0)[0][0]            # last point with v > 0 (0 is the start)
+        t, w, beyond = _chunks(st, T0, x_head, rest, extrapolate)
+        if estimate is None and w.shape[1] > N + 1 and \
+                T0 < 0.25 * (estimate := _t_estimate(p, lam)):
+            T0 = estimate                   # a guess far too short: start again
+            continue
+        k = w.shape[1] - 1 if beyond is not None else int(np.nonzero(w[1, 1:] <= 0)[0][0])
         # A first chunk coarser than the stroke could hide an earlier turn.
-        t_lb = _t_lower_bound(p, lam, w[0, k + 1], f0)
+        t_lb = _t_lower_bound(p, lam, w[0, min(k + 1, w.shape[1] - 1)], f0)
         if T0 / N <= 0.5 * t_lb:
             break
         T0 = 0.25 * N * t_lb
     else:
         raise IntegrationError(lam, "turning point bracket did not settle")
-
-    # Safeguarded Newton on the time d after grid point k where v = 0: the
-    # bounce off a stiff gas spring (lam near lam_min) is too abrupt for
-    # plain Newton, so keep the bracket [lo, hi] and bisect when Newton leaves it.
-    wk, tk, ek = w[:, k], t[k], e[:, k]
-    lo, hi = 0.0, t[k + 1] - tk
-    d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
-    for _newton in range(100):
-        _, wd, ed = st.run(wk, d, end_only=True)
-        x, v, _, sv = wd[:, -1]
-        a = st.accel(x, v)
-        delta = -v / a if a < 0 else math.inf
-        # Finish with a second-order Taylor step to v = 0 once it is short.
-        # Its error in x is about n (a delta^2)^2 / g, g the distance to the
-        # nearer head (over which the force changes), so require a delta^2 <<
-        # g as well as a short time: near a stiff wall the old stop on a
-        # slowly shrinking delta put x_max 3e-10 m off (n = 1.05, lam = 0.315
-        # on paper-eq3, 20% of the gap to the head).
-        gap = min(p.x_m - x, p.x_m + x)
-        if abs(delta) <= 1e-6 * (tk + d) and abs(a) * delta ** 2 <= 1e-6 * gap:
-            break
-        lo, hi = (d, hi) if v > 0 else (lo, d)
-        d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
-    else:
-        raise IntegrationError(lam, "Newton on the turning time did not converge")
-    t_turn = tk + d + delta
-    x_max = x + v * delta + 0.5 * a * delta ** 2
+    x, v, sv, wd, t_turn, delta = _newton_on_time(st, t, w, k, beyond)
+    x_max = x + v * delta + 0.5 * st.accel(x, v) * delta ** 2
     if x_max > x_head:
         raise head_error(p, lam)
-    # dx_max/dlam from the energy balance at the turn, 0 = W(x_max; lam) -
-    # f_f (x_max - x0) - E_load(lam), differentiated in lam:
-    #     dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_load/dlam) / F(x_max)
-    # with W_kick and dE_load/dlam = int 2 c_e v Sv dt from the quadratures.
-    # Sx(t_turn) is the same number in exact arithmetic, but near the head
-    # Sx falls from O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of
-    # its value (n = 1.05; x0 near -x_m); this quotient kept 1e-8.
-    q = ek + ed[:, -1]
-    w_kick = q[1] + float(model.area(p) * model.pressure_kick(p, x)) * (x_max - x)
-    de_dlam = q[2] + 2 * p.c_e * v * sv * delta
-    dx = (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam)) \
-        if opts.sensitivities else math.nan
-    keep = t < tk + d + delta
-    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(ek[0] + ed[0, -1]), True,
+    energy, dx = _balance(st, x_max, x, v, sv, wd, delta)
+    keep = t < t_turn
+    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(energy), True,
                      np.append(t[keep], t_turn), np.append(w[0, keep], x_max),
                      np.append(w[1, keep], 0.0), st.calls)
+
+
+def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
+    """Integrate grid chunks from the start until ``v`` changes sign, or until a
+    chunk ends just short of the turn (``extrapolate``).
+
+    Returns ``(t, w, beyond)``: times and states on the grid from ``t = 0``, and
+    ``beyond``, the estimated time from the last grid point to the turn when
+    the turn lies just past it (None when ``v <= 0`` at some grid point).
+    """
+    p, lam = st.p, st.lam
+    ts, ws = [np.zeros(1)], [st.start[:, None]]
+    t_off, w0, T = 0.0, st.start, T0
+    for _chunk in range(60):
+        t, w = st.run(w0, T)
+        if np.max(w[0]) > x_head:
+            raise head_error(p, lam)
+        ts.append(t_off + t)
+        ws.append(w)
+        if np.any(w[1] <= 0):
+            return np.concatenate(ts), np.concatenate(ws, axis=1), None
+        if extrapolate:
+            h = t[-1] - t[-2]
+            d = _turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]))
+            if d is not None:
+                return np.concatenate(ts), np.concatenate(ws, axis=1), d
+        if rest is not None and rest[1] > 0:
+            short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
+            if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
+                raise creep_error(p, lam, rest)
+        t_off, w0, T = t_off + T, w[:, -1], 2 * T
+    raise IntegrationError(lam, "no turning point found (v stayed > 0)")
+
+
+def _turn_after(h, v0, a0, v1, a1) -> float | None:
+    """Time after the end of a step of length ``h`` (``v0, v1 > 0``) to the root of
+    the step's cubic Hermite interpolant of ``v`` extended beyond it, if that
+    root lies within two more steps with ``v`` falling; else None.
+    """
+    if not a1 < 0:
+        return None
+    c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
+    c1 = h * a0                     # v(s h) = c3 s^3 + c2 s^2 + c1 s + v0
+    s = 1.0 - v1 / (a1 * h)         # the linear extrapolation, then Newton
+    for _ in range(20):
+        f = ((c3 * s + c2) * s + c1) * s + v0
+        df = (3 * c3 * s + 2 * c2) * s + c1
+        if not df < 0:
+            return None
+        step = f / df
+        s -= step
+        if not 1.0 < s <= 3.0:
+            return None
+        if abs(step) <= 1e-15 * s:
+            break
+    return (s - 1.0) * h
+
+
+def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
+    """Safeguarded Newton on the time ``d`` after grid point ``k`` where ``v = 0``.
+
+    ``beyond`` None: the turn lies in ``(t[k], t[k + 1])``; else ``k`` is the
+    last grid point and ``beyond`` the estimated ``d``. The bounce off a stiff
+    gas spring (lam near lam_min) is too abrupt for plain Newton, so keep the
+    bracket ``[lo, hi]`` and bisect when Newton leaves it (past the last grid
+    point ``hi`` is unknown until a step passes the turn: double until then).
+    Each step is one short integration; a grid point already close enough
+    to the turn for the final Taylor step needs none.
+
+    Returns ``(x, v, sv, state, t_turn, delta)``: the state at ``t_turn -
+    delta`` from which a second-order Taylor step ``delta`` reaches ``v = 0``.
+    """
+    p = st.p
+    wk, tk = w[:, k], t[k]
+    if beyond is None:
+        lo, hi = 0.0, t[k + 1] - tk
+        d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
+        near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
+    else:
+        lo, hi, d, near = 0.0, math.inf, beyond, (k,)
+    for j in near:                  # a grid point within the Taylor step of the turn
+        x, v = w[:2, j]
+        a = st.accel(x, v)
+        delta = -v / a if a < 0 else math.inf
+        if _taylor_close(p, t[j], x, a, delta):
+            return x, v, w[3, j], w[:, j], t[j] + delta, delta
+    for _newton in range(100):
+        _, wd = st.run(wk, d, end_only=True)
+        wd = wd[:, -1]
+        x, v, sv = wd[0], wd[1], wd[3]
+        a = st.accel(x, v)
+        delta = -v / a if a < 0 else math.inf
+        if _taylor_close(p, tk + d, x, a, delta):
+            return x, v, sv, wd, tk + d + delta, delta
+        lo, hi = (d, hi) if v > 0 else (lo, d)
+        if lo < d + delta < hi:
+            d = d + delta
+        else:
+            d = 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
+    raise IntegrationError(st.lam, "Newton on the turning time did not converge")
+
+
+def _taylor_close(p, t, x, a, delta) -> bool:
+    """Whether the second-order Taylor step ``delta`` from ``(t, x)`` is accurate.
+
+    Its error in x is about n (a delta^2)^2 / g, g the distance to the nearer
+    head (over which the force changes), so require a delta^2 << g as well as a
+    short time: near a stiff wall a stop on a slowly shrinking delta alone put
+    x_max 3e-10 m off (n = 1.05, lam = 0.315 on paper-eq3, 20% of the gap to
+    the head).
+    """
+    gap = min(p.x_m - x, p.x_m + x)
+    return abs(delta) <= 1e-6 * (t + delta) and abs(a) * delta ** 2 <= 1e-6 * gap
+
+
+def _balance(st: "_Stroke", x_max, x, v, sv, wd, delta) -> tuple[float, float]:
+    """``(energy_out, dx_max/dlam)`` from the energy balance at the turn.
+
+    ``0 = W(x_max; lam) - E_load`` (``W`` the closed-form work of the position
+    forces and friction, :func:`free_work`) gives the load energy, and
+    differentiated in lam
+        dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_load/dlam) / F(x_max)
+    with ``dE_load/dlam = int 2 c_e v Sv dt`` from the fifth state. ``Sx(t_turn)``
+    is the same number in exact arithmetic, but near the head Sx falls from
+    O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of its value (n = 1.05;
+    x0 near -x_m); this quotient kept 1e-8.
+    """
+    p, lam = st.p, st.lam
+    energy = free_work(p, lam, x_max) if st.load else 0.0
+    if not st.opts.sensitivities:
+        return energy, math.nan
+    w_kick = free_work(p, 0.0, x_max) - free_work(p, 1.0, x_max)
+    de_dlam = wd[4] + 2 * p.c_e * v * sv * delta if st.load else 0.0
+    return energy, (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam))
