@@ -337,8 +337,61 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         :func:`check_resolvable`).
     """
     check_positive("lam", lam)
-    lam = float(lam)
-    opts = options or SimOptions()
+    plan = _plan(p, float(lam), options or SimOptions(), t_guess)
+    if isinstance(plan, SimResult):
+        return plan
+    st = plan.st
+    try:
+        request = next(plan.steps)
+        while True:
+            request = plan.steps.send(st.run(*request))
+    except StopIteration as done:
+        return done.value
+    except IntegrationError as exc:
+        raise plan.explain(exc) from None
+
+
+@dataclasses.dataclass
+class _Plan:
+    """A moving stroke before it is integrated: its steps, and how to explain a failure.
+
+    ``steps`` is a generator that yields integration requests ``(w0, T,
+    end_only)`` (see :meth:`_Stroke.run`), is sent their ``(t, w)`` and
+    returns the SimResult: :func:`simulate` serves the requests one by one,
+    :func:`linear_engine.batch.simulate_many` many strokes' at once.
+    """
+
+    st: "_Stroke"
+    steps: object
+    free_passes: bool
+    rest: tuple | None
+    x_head: float
+
+    def explain(self, exc: IntegrationError) -> IntegrationError:
+        """The failure as the user should see it.
+
+        A failure from a state whose load-free continuation runs into the
+        head, or near a rest point the load (nearly) critically damps, is
+        reported as that: the stroke has no resolvable turning point.
+        """
+        if exc.x_limit is not None:
+            return exc
+        p, lam, rest = self.st.p, self.st.lam, self.rest
+        x, v = self.st.w0[:2]
+        if self.free_passes and 0.5 * p.m_s * v ** 2 + free_work(p, lam, self.x_head) \
+                - free_work(p, lam, x) > 0:
+            return head_error(p, lam, f" (CVODES: {exc.reason})")
+        if rest is not None and rest[2] >= NEAR_CRITICAL * rest[3] \
+                and abs(x - rest[0]) <= 1e-2 * (p.x_m - abs(rest[0])):
+            return creep_error(p, lam, rest, f" ({exc.reason})")
+        return exc
+
+
+def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
+    """The checks before integrating: the flat branch's SimResult, or a :class:`_Plan`.
+
+    Raises what :func:`simulate` raises before it integrates.
+    """
     f0 = float(model.force(p, p.x0, 0.0, lam))
     if f0 <= 0:
         return SimResult(lam, p.x0, 0.0, 0.0, 0.0, False, np.zeros(1), np.array([p.x0]),
@@ -353,22 +406,7 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         raise head_error(p, lam)
     rest = rest_point(p, lam)
     st = _Stroke(p, lam, opts)
-    try:
-        return _stroke(st, t_guess, f0, x_head, rest)
-    except IntegrationError as exc:
-        if exc.x_limit is not None:
-            raise
-        # A failure from a state whose load-free continuation runs into the
-        # head, or near a rest point the load (nearly) critically damps, is
-        # reported as that: the stroke has no resolvable turning point.
-        x, v = st.w0[:2]
-        if free_passes and 0.5 * p.m_s * v ** 2 + free_work(p, lam, x_head) \
-                - free_work(p, lam, x) > 0:
-            raise head_error(p, lam, f" (CVODES: {exc.reason})") from None
-        if rest is not None and rest[2] >= NEAR_CRITICAL * rest[3] \
-                and abs(x - rest[0]) <= 1e-2 * (p.x_m - abs(rest[0])):
-            raise creep_error(p, lam, rest, f" ({exc.reason})") from None
-        raise
+    return _Plan(st, _stroke(st, t_guess, f0, x_head, rest), free_passes, rest, x_head)
 
 
 def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
@@ -400,7 +438,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # (v decays there without a turn; the chunks' creep test decides).
     extrapolate = rest is None or rest[2] < NEAR_CRITICAL * rest[3]
     for _attempt in range(8):
-        t, w, beyond = _chunks(st, T0, x_head, rest, extrapolate)
+        t, w, beyond = yield from _chunks(st, T0, x_head, rest, extrapolate)
         if estimate is None and w.shape[1] > N + 1 and \
                 T0 < 0.25 * (estimate := _t_estimate(p, lam)):
             T0 = estimate                   # a guess far too short: start again
@@ -413,7 +451,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
         T0 = 0.25 * N * t_lb
     else:
         raise IntegrationError(lam, "turning point bracket did not settle")
-    x, v, sv, wd, t_turn, delta = _newton_on_time(st, t, w, k, beyond)
+    x, v, sv, wd, t_turn, delta = yield from _newton_on_time(st, t, w, k, beyond)
     x_max = x + v * delta + 0.5 * st.accel(x, v) * delta ** 2
     if x_max > x_head:
         raise head_error(p, lam)
@@ -436,7 +474,7 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
     ts, ws = [np.zeros(1)], [st.start[:, None]]
     t_off, w0, T = 0.0, st.start, T0
     for _chunk in range(60):
-        t, w = st.run(w0, T)
+        t, w = yield w0, T, False
         if np.max(w[0]) > x_head:
             raise head_error(p, lam)
         ts.append(t_off + t)
@@ -509,7 +547,7 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         if _taylor_close(p, t[j], x, a, delta):
             return x, v, w[3, j], w[:, j], t[j] + delta, delta
     for _newton in range(100):
-        _, wd = st.run(wk, d, end_only=True)
+        _, wd = yield wk, d, True
         wd = wd[:, -1]
         x, v, sv = wd[0], wd[1], wd[3]
         a = st.accel(x, v)
