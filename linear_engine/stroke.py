@@ -159,8 +159,15 @@ def _ode(opts: SimOptions, load: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
                         ca.vertcat(unscale * y[:2], unscale * y[2:4]))
     if load and opts.sensitivities:
         v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
-        dyn = ca.vertcat(dyn, T * 2 * P.c_e * v * sv)
+        dyn = ca.vertcat(dyn, T * 2 * P.c_e * v * sv / _E_SCALE)
     return y, ca.vertcat(lam, T, pvec), dyn
+
+
+#: Unit of the fifth state, J: so large that its error weight is CVODES's
+#: atol, i.e. it does not steer the step size (as a quadrature without error
+#: control would not): at O(1) the steps it chose put x_max up to 2.1e-13 m
+#: off on loaded strokes (c_e = 40 N s/m on paper-eq3), so scaled 1.1e-13 m.
+_E_SCALE = 1e20
 
 
 def _n_states(opts: SimOptions, load: bool) -> int:
@@ -214,8 +221,7 @@ class _Stroke:
         self.load = p.c_e > 0
         self.I, self.I_end, self.frac = _integrator(opts, self.load)
         self.ny = _n_states(opts, self.load)
-        # The parameter vector as one DM, only its T entry changed per call.
-        self.par = ca.DM([lam, 1.0] + _values(p))
+        self.par = None             # the parameter vector as one DM (run sets its T)
         self.calls = 0
         self.w0 = self.start = np.zeros(self.ny)
         self.start[0] = p.x0
@@ -225,7 +231,7 @@ class _Stroke:
 
     def scale(self, T: float) -> np.ndarray:
         xm = self.p.x_m
-        return np.array([xm, xm / T, xm, xm / T, 1.0][:self.ny])
+        return np.array([xm, xm / T, xm, xm / T, _E_SCALE][:self.ny])
 
     def run(self, w0: np.ndarray, T: float, end_only: bool = False):
         """Integrate from physical ``w0 = [x, v, Sx, Sv(, dE_load/dlam)]`` over ``T`` seconds.
@@ -236,6 +242,8 @@ class _Stroke:
         sc = self.scale(T)
         self.calls += 1
         self.w0 = w0                # the last state integrated from (for failure reports)
+        if self.par is None:
+            self.par = ca.DM([self.lam, T] + _values(self.p))
         self.par[1] = T
         try:
             r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=self.par)
@@ -404,9 +412,22 @@ def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
     free_passes = free_stroke_reaches_head(p, lam)
     if free_passes and p.c_e == 0:
         raise head_error(p, lam)
-    rest = rest_point(p, lam)
+    rest = None if _underdamped(p, lam) else rest_point(p, lam)
     st = _Stroke(p, lam, opts)
     return _Plan(st, _stroke(st, t_guess, f0, x_head, rest), free_passes, rest, x_head)
+
+
+def _underdamped(p: EngineParams, lam: float) -> bool:
+    """Whether the load lies below ``NEAR_CRITICAL`` of the critical load at any
+    rest point, decided without finding it (then :func:`rest_point` changes
+    nothing: it is only consulted for loads near or above critical).
+
+    At a rest point ``x_eq`` the push equals ``kick + f_f >= kick``, so the
+    stiffness there is ``>= n kick(x_eq) 2 x_m / (x_m^2 - x_eq^2) >= 2 n
+    kick(x0) / x_m`` (the kickback force grows with ``x``).
+    """
+    kick0 = lam ** 2 * p.area * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - p.x0)) ** p.n
+    return p.c_e < NEAR_CRITICAL * 2.0 * math.sqrt(2.0 * p.n * kick0 / p.x_m * p.m_s)
 
 
 def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
