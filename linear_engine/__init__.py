@@ -13,6 +13,7 @@ from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
+from .batch import simulate_many, solve_many
 from .solvers import METHODS, options_of, solve
 from .sweep import SweepTable, parse_grid, read_sweep, sweep
 from .sweep import to_array as sweep_to_array
@@ -21,5 +22,6 @@ from .xmax import XmaxEvaluator, xmax_function
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
            "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
-           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array"]
+           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
+           "simulate_many", "solve_many"]
 __version__ = "0.1.0"

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 import time
 from typing import Sequence
 
@@ -73,7 +74,10 @@ def _guesses(t_guesses, n: int) -> list:
     out = list(t_guesses)
     if len(out) != n:
         raise ParameterError("t_guesses", f"{len(out)} values", f"must be one per point ({n})")
-    return [g if g is not None and math.isfinite(g) and g > 0 else None for g in out]
+    for i, g in enumerate(out):
+        if g is not None and (isinstance(g, bool) or not isinstance(g, numbers.Real)):
+            raise ParameterError(f"t_guesses[{i}]", g, "must be a number (s) or None")
+    return [float(g) if g is not None and math.isfinite(g) and g > 0 else None for g in out]
 
 
 def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None,
@@ -105,7 +109,10 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
         When a ``lam`` is not a finite number > 0 (key ``lams[i]``), or ``p``
         or ``t_guesses`` do not match ``lams`` in length.
     """
-    lams = [float(check_positive(f"lams[{i}]", lam) or lam) for i, lam in enumerate(lams)]
+    lams = list(lams)
+    for i, lam in enumerate(lams):
+        check_positive(f"lams[{i}]", lam)
+    lams = [float(lam) for lam in lams]
     n = len(lams)
     ps = _per_point(p, n, "p")
     guesses = _guesses(t_guesses, n)
@@ -191,3 +198,171 @@ class _Batch:
                 self._alone(i)
                 continue
             self._advance(i, ((T if end_only else T * frac), w))
+
+
+# -- many Newton solves in lock-step ---------------------------------------------------------
+@dataclasses.dataclass
+class _Point:
+    """One problem of :func:`solve_many` while the batch iterates it."""
+
+    p: EngineParams
+    lam0: float
+    lam: float
+    lo: float
+    hi: float
+    t_guess: float | None = None
+    history: list = dataclasses.field(default_factory=list)
+    n_sim: int = 0
+    stroke: SimResult | None = None
+    check: float | None = None      # x_max at 10x tighter tolerances, m
+
+
+def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
+               sim_options: SimOptions | None = None, max_iter: int = 50,
+               t_guesses: Sequence[float | None] | None = None) -> list:
+    """Solve ``x_max(lam) = x_s`` for many parameter sets at once by Newton.
+
+    The same answers as ``[solve(p, "newton", lam0, tol, sim_options=...)
+    for p, lam0 in zip(ps, lam0s)]``, to within ``tol`` (the iterates differ
+    where the integrations do, by the integrator's error), with each
+    iteration's strokes integrated together (:func:`simulate_many`).
+
+    Parameters
+    ----------
+    ps : EngineParams or sequence of EngineParams
+        One parameter set for every start, or one per point.
+    lam0s : sequence of float
+        Starts, dimensionless, each inside its point's ``[lam_min, lam_max]``
+        (e.g. extrapolated from solved neighbours).
+    tol : float, optional
+        Tolerance on ``|x_max - x_s|``, m (default: ``solve``'s).
+    sim_options : SimOptions, optional
+        Integrator options of every stroke.
+    max_iter : int
+        Most Newton iterations per point in the batch.
+    t_guesses : sequence of float or None, optional
+        Expected turning time at each start, s (e.g. a neighbour's ``t_turn``).
+
+    Returns
+    -------
+    list
+        In the order of ``lam0s``: a ``SolveResult`` per point (``method =
+        "newton"``; ``info["batched"]`` tells whether the batch finished it or
+        ``solve`` did), or, where ``solve`` would refuse the point's inputs
+        (a ``lam0`` outside its bounds, ``x0`` or ``x_s`` too near a head),
+        that ``ParameterError`` as an object. ``time_s`` of a batched point is
+        the batch's wall time shared equally among its points.
+
+    Raises
+    ------
+    ParameterError
+        On a bad ``tol`` or ``max_iter``, or ``ps``/``t_guesses`` that do not
+        match ``lam0s`` in length.
+    """
+    from .results import SolveResult
+    from .solvers import DEFAULT_TOL, check_inputs, solve
+    from .solvers.base import flat_edge, record
+    from .solvers.newton import _step_in_mu
+    from .limits import check_resolvable
+
+    t_start = time.perf_counter()
+    tol = DEFAULT_TOL if tol is None else tol
+    check_positive("tol", tol)
+    check_int("max_iter", max_iter)
+    lam0s = list(lam0s)
+    n = len(lam0s)
+    ps = _per_point(ps, n, "ps")
+    guesses = _guesses(t_guesses, n)
+    opts = sim_options or SimOptions()
+    out: list = [None] * n
+    points: dict[int, _Point] = {}
+    for i in range(n):
+        try:
+            check_inputs(ps[i], "newton", lam0s[i], tol, {})
+            check_resolvable(ps[i], target=True)
+        except ParameterError as exc:
+            out[i] = exc
+            continue
+        q = ps[i]
+        points[i] = _Point(q, float(lam0s[i]), float(lam0s[i]), q.lam_min, q.lam_max, guesses[i])
+    done: dict[int, _Point] = {}
+    active = dict(points)
+    for it in range(max_iter + 1):
+        if not active:
+            break
+        idx = list(active)
+        strokes = simulate_many([active[i].p for i in idx], [active[i].lam for i in idx],
+                                options=opts, t_guesses=[active[i].t_guess for i in idx])
+        for i, s in zip(idx, strokes):
+            pt = active[i]
+            if not isinstance(s, SimResult):
+                del active[i]                       # head, creep, failure: solve knows
+                continue
+            pt.n_sim += s.n_integrations > 0        # the flat branch integrates nothing
+            record(pt.history, pt.lam, s.x_max)
+            pt.stroke = s
+            if s.moves:
+                pt.t_guess = s.t_turn
+            r = s.x_max - pt.p.x_s
+            if abs(r) <= tol:
+                done[i] = active.pop(i)
+                continue
+            if it == max_iter:
+                del active[i]
+                continue
+            # x_max falls with lam: r > 0 puts the root above lam.
+            pt.lo, pt.hi = (pt.lam, pt.hi) if r > 0 else (pt.lo, pt.lam)
+            if s.moves:
+                new = _step_in_mu(pt.lam, r, s.dx_max_dlam)
+            else:                                   # off the flat branch as newton does
+                lam_f, d_f = flat_edge(pt.p)
+                pt.hi = min(pt.hi, lam_f)
+                new = _step_in_mu(lam_f, pt.p.x0 - pt.p.x_s, d_f)
+            if new is None or not pt.lo < new < pt.hi:
+                new = 0.5 * (pt.lo + pt.hi)
+            if pt.hi <= pt.lo or new == pt.lam:
+                del active[i]
+                continue
+            pt.lam = new
+    _confirm(done, tol, opts)
+    fallback = [i for i in points if i not in done]
+    shared = (time.perf_counter() - t_start) / max(len(done), 1)
+    for i, pt in done.items():
+        s, checks = pt.stroke, pt.check
+        info = {"batched": True, "n_check": int(checks is not None)}
+        if checks is not None:
+            info["x_max_check"], info["x_max_check_rtol"] = checks, opts.rtol / 10
+        out[i] = SolveResult(method="newton", lam=pt.lam, x_max=s.x_max,
+                             residual=s.x_max - pt.p.x_s, converged=True,
+                             iterations=len(pt.history) - 1, n_sim=pt.n_sim + info["n_check"],
+                             time_s=shared,
+                             message="converged: |x_max - x_s| <= tol (checked with simulate)",
+                             history=tuple(pt.history), lam0=pt.lam0, tol=tol, t_turn=s.t_turn,
+                             energy_out=s.energy_out, info=info)
+    for i in fallback:
+        r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
+                  max_iter=max_iter)
+        r.info["batched"] = False
+        out[i] = r
+    return out
+
+
+def _confirm(done: dict, tol: float, opts: SimOptions) -> None:
+    """``solve``'s re-check at 10x tighter integrator tolerances, batched: the
+    points of ``done`` where it fails (or its stroke does) leave ``done``.
+
+    As in ``solve``, only for a tol near the integrator's accuracy.
+    """
+    from .solvers import _VERIFY_BELOW
+    idx = [i for i, pt in done.items() if tol < _VERIFY_BELOW * opts.rtol * pt.p.x_m]
+    if not idx:
+        return
+    fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10,
+                               sensitivities=False)
+    checks = simulate_many([done[i].p for i in idx], [done[i].lam for i in idx], options=fine,
+                           t_guesses=[done[i].stroke.t_turn for i in idx])
+    for i, s in zip(idx, checks):
+        if isinstance(s, SimResult) and abs(s.x_max - done[i].p.x_s) <= tol:
+            done[i].check = s.x_max
+        else:
+            del done[i]
