@@ -138,3 +138,24 @@ def test_evaluator_counts_and_caches():
     ev = XmaxEvaluator(EQ3)
     ev(1.0), ev(1.0), ev(1.1)
     assert ev.n_sim == 2
+
+
+@pytest.mark.parametrize("c_e", [0.05, 0.5, 40.0, 400.0])
+def test_energy_out_from_the_balance_against_simpson_on_a_dense_trajectory(c_e):
+    # energy_out comes from the energy balance at the turn, W(x_max) = E_load;
+    # here it is checked against Simpson's rule on c_e v^2 of SciPy's own
+    # trajectory. The balance's error is |F(x_max)| (~5 kN) times the error
+    # of x_max: ~1e-10 J, whatever the load.
+    p = EQ3.replace(c_e=c_e, f_f=20.0)
+    lam = 1.0
+    s = simulate(p, lam)
+    event = lambda t, z: z[1]
+    event.terminal, event.direction = True, -1
+    sol = solve_ivp(_rhs(p, lam), (0, 1.0), [p.x0, 0.0], method="DOP853", rtol=1e-13,
+                    atol=1e-15, events=event, dense_output=True)
+    t = np.linspace(0.0, sol.t_events[0][0], 8001)
+    power = p.c_e * sol.sol(t)[1] ** 2
+    h = t[1] - t[0]
+    e_ref = h / 3 * (power[0] + power[-1] + 4 * power[1:-1:2].sum() + 2 * power[2:-1:2].sum())
+    assert abs(s.energy_out - e_ref) <= 1e-8 * e_ref + 1e-9
+    assert abs(s.x_max - sol.y_events[0][0][0]) <= 1e-10
