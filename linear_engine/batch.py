@@ -11,9 +11,9 @@ parameter values (time is scaled by each copy's horizon, so that all share
 CVODES then pays its fixed cost per call once for all points. The copies
 share CVODES's steps and its error norm (a root-mean-square over every
 component), so each point is integrated with the steps the hardest of them
-needs; stacked sizes are powers of two up to :data:`MAX_COPIES` (padding
-repeats real requests, whose errors keep the norm honest), so that a few
-integrators serve every batch size.
+needs; stacked sizes are 1, 2, 4, 8 and multiples of 8 up to
+:data:`MAX_COPIES` (padding repeats real requests, whose errors keep the norm
+honest), so that a few integrators, each built once, serve every batch size.
 
 Failures stay with their point: a flat branch is a ``SimResult`` with
 ``moves = False`` as from ``simulate``; a stroke into the head, a creeping
@@ -133,6 +133,11 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
     return out
 
 
+def _copies(n: int) -> int:
+    """Stacked size for ``n`` requests: 1, 2, 4, 8, then multiples of 8 (few integrators to build)."""
+    return 1 << (n - 1).bit_length() if n <= 8 else 8 * -(-n // 8)
+
+
 class _Batch:
     """Serves the integration requests of many stroke plans in stacked CVODES calls."""
 
@@ -177,7 +182,7 @@ class _Batch:
         scales = [st.scale(current[i][1]) for st, i in zip(sts, idx)]
         x0s = [current[i][0] / sc for i, sc in zip(idx, scales)]
         pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
-        copies = 1 << (len(idx) - 1).bit_length()
+        copies = _copies(len(idx))
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
         I_grid, I_end, frac = _integrator(self.opts, load, copies)
         try:

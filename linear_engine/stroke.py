@@ -518,7 +518,7 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
 def _turn_after(h, v0, a0, v1, a1) -> float | None:
     """Time after the end of a step of length ``h`` (``v0, v1 > 0``) to the root of
     the step's cubic Hermite interpolant of ``v`` extended beyond it, if that
-    root lies within two more steps with ``v`` falling; else None.
+    root lies within four more steps with ``v`` falling; else None.
     """
     if not a1 < 0:
         return None
@@ -532,7 +532,7 @@ def _turn_after(h, v0, a0, v1, a1) -> float | None:
             return None
         step = f / df
         s -= step
-        if not 1.0 < s <= 3.0:
+        if not 1.0 < s <= 5.0:
             return None
         if abs(step) <= 1e-15 * s:
             break
