@@ -460,7 +460,8 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     extrapolate = rest is None or rest[2] < NEAR_CRITICAL * rest[3]
     for _attempt in range(8):
         t, w, beyond = yield from _chunks(st, T0, x_head, rest, extrapolate)
-        if estimate is None and w.shape[1] > N + 1 and \
+        # (a guess below a quarter of the stroke took at least three chunks)
+        if estimate is None and w.shape[1] > 2 * N + 1 and \
                 T0 < 0.25 * (estimate := _t_estimate(p, lam)):
             T0 = estimate                   # a guess far too short: start again
             continue
@@ -511,7 +512,11 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
             short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
             if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
                 raise creep_error(p, lam, rest)
-        t_off, w0, T = t_off + T, w[:, -1], 2 * T
+        # The next chunk: to past the turn as v / |dv/dt| extrapolates it
+        # (the spring stiffens: the turn comes sooner), at most twice as long.
+        a = st.accel(*w[:2, -1])
+        t_off, w0 = t_off + T, w[:, -1]
+        T = min(2 * T, max(T / 8, 1.25 * w[1, -1] / -a)) if a < 0 else 2 * T
     raise IntegrationError(lam, "no turning point found (v stayed > 0)")
 
 
