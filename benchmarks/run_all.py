@@ -3,8 +3,8 @@ memory are its own), into one output folder.
 
     python benchmarks/run_all.py [--quick] [--out DIR]
 
-Runs ``convergence.py``, ``speed.py``, ``discretization.py`` and
-``sweep_throughput.py`` in that order with the same ``--quick`` and ``--out``; their tables go to stdout.
+Runs ``convergence.py``, ``speed.py``, ``batch.py``, ``discretization.py``
+and ``sweep_throughput.py`` in that order with the same ``--quick`` and ``--out``; their tables go to stdout.
 Exit status: 0 when every script exited 0, else 1 (the others still run).
 """
 from __future__ import annotations
@@ -17,7 +17,7 @@ from pathlib import Path
 import _common as C
 
 HERE = Path(__file__).resolve().parent
-SCRIPTS = ("convergence.py", "speed.py", "discretization.py", "sweep_throughput.py")
+SCRIPTS = ("convergence.py", "speed.py", "batch.py", "discretization.py", "sweep_throughput.py")
 
 
 def main(argv=None) -> int:

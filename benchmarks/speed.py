@@ -1,7 +1,7 @@
 """Wall time of a full solve by every method and of one x_max evaluation,
 as ratios to the SciPy baseline, and the process's peak memory.
 
-    python benchmarks/speed.py [--quick] [--out DIR] [--repeats R]
+    python benchmarks/speed.py [--quick] [--out DIR] [--repeats R] [--methods newton,...]
 
 Full solve: ``le.solve(p, method, lam0, tol=1e-12)`` from ``lam0 = 1`` and
 ``2`` (``scipy`` brackets and ``analytic`` is closed form: both ignore
@@ -23,9 +23,13 @@ with the order rotated each round, so that drift and order effects fall on
 every task alike. Reported: median, min and max per task; ratio = median /
 median of the baseline (and the median of the per-round ratios, in JSON).
 
-Targets (printed PASS/MISS, never asserted): Newton's full solve <= 0.2 x
-the SciPy baseline; one x_max with derivative <= 0.5 x one SciPy event
-solve; Newton <= 5 simulations from lam0 = 1 and 2.
+Also the process (CPU) time of the same calls and its ratio ("cpu x
+scipy"): on a machine shared with other jobs it is inflated less than wall
+time by waiting for a core (a long call is preempted more often).
+
+Targets (printed PASS/MISS, never asserted, on the wall-time ratios):
+Newton's full solve <= 0.1 x the SciPy baseline; one x_max with derivative
+<= 0.3 x one SciPy event solve; Newton <= 5 simulations from lam0 = 1 and 2.
 
 Writes ``speed.json`` into ``--out``.
 """
@@ -44,8 +48,8 @@ import linear_engine as le
 from linear_engine.solvers.scipy_baseline import x_max_scipy
 
 LAM_GOAL = 1e-10          # |lam - lam*| every full solve must reach
-TARGET_SOLVE = 0.2        # Newton full solve / scipy full solve
-TARGET_EVAL = 0.5         # simulate (with derivative) / x_max_scipy
+TARGET_SOLVE = 0.1        # Newton full solve / scipy full solve
+TARGET_EVAL = 0.3         # simulate (with derivative) / x_max_scipy
 TARGET_NSIM = 5           # Newton strokes from lam0 = 1 and 2
 
 
@@ -57,29 +61,41 @@ NO_SENS = le.SimOptions(sensitivities=False)
 
 
 # -- timing -----------------------------------------------------------------------------
-def round_robin(tasks: dict, repeats: int, warmup: int = 2) -> dict:
-    """Seconds per call of each task over ``repeats`` interleaved, rotated rounds."""
+def round_robin(tasks: dict, repeats: int, warmup: int = 2, cpu: dict | None = None) -> dict:
+    """Seconds per call of each task over ``repeats`` interleaved, rotated rounds.
+
+    ``cpu``: a dict that receives the process (CPU) seconds of the same calls,
+    which a machine shared with other jobs inflates less than wall time.
+    """
     for _ in range(warmup):
         for f in tasks.values():
             f()
     names = list(tasks)
     times = {k: [] for k in names}
+    if cpu is not None:
+        cpu.update({k: [] for k in names})
     for r in range(repeats):
         gc.collect()
         k0 = r % len(names)
         for k in names[k0:] + names[:k0]:
             f = tasks[k]
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             f()
             times[k].append(time.perf_counter() - t0)
+            if cpu is not None:
+                cpu[k].append(time.process_time() - c0)
     return times
 
 
-def stats(times: list, base: list) -> dict:
+def stats(times: list, base: list, cpu: list | None = None, cpu_base: list | None = None) -> dict:
     med, bmed = statistics.median(times), statistics.median(base)
-    return {"median_s": med, "min_s": min(times), "max_s": max(times), "n": len(times),
-            "ratio": med / bmed,
-            "ratio_paired_median": statistics.median(t / b for t, b in zip(times, base))}
+    out = {"median_s": med, "min_s": min(times), "max_s": max(times), "n": len(times),
+           "ratio": med / bmed,
+           "ratio_paired_median": statistics.median(t / b for t, b in zip(times, base))}
+    if cpu:
+        out.update(cpu_median_s=statistics.median(cpu),
+                   cpu_ratio=statistics.median(cpu) / statistics.median(cpu_base))
+    return out
 
 
 # -- the two benchmarks ---------------------------------------------------------------
@@ -106,10 +122,11 @@ def bench_solves(p, lam_star, methods, starts, repeats):
         checks[k] = {"lam": r.lam, "lam_error": abs(r.lam - lam_star), "converged": r.converged,
                      "n_sim": r.n_sim, "iterations": r.iterations,
                      "meets_goal": bool(abs(r.lam - lam_star) <= LAM_GOAL and r.converged)}
-    times = round_robin(tasks, repeats)
+    cpu: dict = {}
+    times = round_robin(tasks, repeats, cpu=cpu)
     base = times["scipy"]
     return {k: {"method": spec[k][0], "lam0": spec[k][1], "options": spec[k][2],
-                **checks[k], **stats(times[k], base)} for k in tasks}
+                **checks[k], **stats(times[k], base, cpu[k], cpu["scipy"])} for k in tasks}
 
 
 def bench_evals(p, lam, repeats):
@@ -127,10 +144,12 @@ def bench_evals(p, lam, repeats):
               "simulate without sensitivities": simulate_no_sens(p, lam).x_max}
     if p.c_e == 0:
         values["closed form reference.x_max"] = le.reference.x_max(p, lam)
-    times = round_robin(tasks, repeats)
-    base = times["x_max_scipy (no derivative)"]
+    cpu: dict = {}
+    times = round_robin(tasks, repeats, cpu=cpu)
+    base = "x_max_scipy (no derivative)"
     return {k: {"x_max": values[k], "x_max_minus_simulate": values[k] - ref.x_max,
-                **stats(times[k], base)} for k in tasks}, ref.n_integrations
+                **stats(times[k], times[base], cpu[k], cpu[base])} for k in tasks}, \
+        ref.n_integrations
 
 
 def newton_sims(p) -> dict:
@@ -146,13 +165,17 @@ def main(argv=None) -> int:
     ap = C.parser(__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=None,
                     help="rounds of full solves (default 20, quick 3); one evaluation gets 5x")
+    ap.add_argument("--methods", default=None,
+                    help="comma-separated methods to time (default all; scipy, the baseline, "
+                         "and newton, of the targets, are always timed)")
     args = ap.parse_args(argv)
     t_start = time.perf_counter()
     all_cases = C.cases(False)
     cases = {"paper-eq3": all_cases["paper-eq3"]} if args.quick else all_cases
     reps = args.repeats or (3 if args.quick else 20)
     reps_eval = 5 * reps
-    methods = le.METHODS
+    methods = le.METHODS if not args.methods else \
+        tuple(m for m in le.METHODS if m in args.methods.split(",") or m in ("scipy", "newton"))
     m = C.machine()
     print(f"Speed: median (min-max) wall time in ms, {reps} interleaved rounds for full solves, "
           f"{reps_eval} for one evaluation, after a warm-up")
@@ -164,19 +187,19 @@ def main(argv=None) -> int:
         print(f"\n{case}: {C.case_note(case)}; lam* = {lam_star:.13f} ({ref['source']})")
         res = bench_solves(p, lam_star, methods, C.STARTS, reps)
         results[case] = res
-        print(f"  full solve, tol = {C.TOL:g} m              median (   min -    max)   x scipy  n_sim"
-              f"  |lam - lam*|  <= {LAM_GOAL:g}")
+        print(f"  full solve, tol = {C.TOL:g} m              median (   min -    max)   x scipy"
+              f"  cpu x scipy  n_sim  |lam - lam*|  <= {LAM_GOAL:g}")
         for k, r in res.items():
             print(f"  {k:<40}{ms(r['median_s'])} ({ms(r['min_s'])} - {ms(r['max_s'])})"
-                  f"{r['ratio']:>9.3f}{r['n_sim']:>7}{r['lam_error']:>14.1e}  "
+                  f"{r['ratio']:>9.3f}{r['cpu_ratio']:>13.3f}{r['n_sim']:>7}{r['lam_error']:>14.1e}  "
                   f"{'yes' if r['meets_goal'] else 'NO'}")
         ev, n_int[case] = bench_evals(p, lam_star, reps_eval)
         evals[case] = ev
         print(f"  one evaluation at lam*                     median (   min -    max)   x scipy"
-              f"  x_max - simulate's")
+              f"  cpu x scipy  x_max - simulate's")
         for k, r in ev.items():
             print(f"  {k:<40}{ms(r['median_s'])} ({ms(r['min_s'])} - {ms(r['max_s'])})"
-                  f"{r['ratio']:>9.3f}  {r['x_max_minus_simulate']:+.1e} m")
+                  f"{r['ratio']:>9.3f}{r['cpu_ratio']:>13.3f}  {r['x_max_minus_simulate']:+.1e} m")
         print(f"  (simulate: {n_int[case]} CVODES calls per stroke at lam*: grid pass + "
               "Newton on the turning time)")
     for case, p in all_cases.items():
@@ -192,11 +215,11 @@ def main(argv=None) -> int:
         targets.append({"target": name, "goal": goal, "status": "PASS" if ok else "MISS",
                         "rows": rows})
 
-    target("Newton full solve <= 0.2 x SciPy baseline", TARGET_SOLVE,
+    target(f"Newton full solve <= {TARGET_SOLVE:g} x SciPy baseline", TARGET_SOLVE,
            [{"case": c, "lam0": lam0, "value": results[c][f"newton@{lam0:g}"]["ratio"],
              "pass": results[c][f"newton@{lam0:g}"]["ratio"] <= TARGET_SOLVE}
             for c in results for lam0 in C.STARTS])
-    target("one x_max with derivative <= 0.5 x one SciPy event solve", TARGET_EVAL,
+    target(f"one x_max with derivative <= {TARGET_EVAL:g} x one SciPy event solve", TARGET_EVAL,
            [{"case": c, "value": evals[c]["simulate (with derivative)"]["ratio"],
              "pass": evals[c]["simulate (with derivative)"]["ratio"] <= TARGET_EVAL}
             for c in evals])
