@@ -28,7 +28,8 @@
 
 Timing: a warm-up (CasADi functions built), then ``R`` interleaved rounds
 (default 5 for strokes, 3 for the map; quick: 2 and 1 on a 10 x 5 map);
-median, min and max per task.
+median, min and max of the wall time per task, and the median process (CPU)
+time and its ratio (this process's only: not the worker processes').
 
 Targets (printed PASS/MISS, never asserted): ``simulate_many`` at N = 64
 ``<= 0.25 x`` 64 ``simulate`` calls with the same ``x_max`` to 1e-13 m; the
@@ -66,10 +67,11 @@ def grid(quick: bool) -> tuple[np.ndarray, np.ndarray]:
     return np.linspace(10.0, 30.0, n_q), np.linspace(0.024, 0.040, n_x)
 
 
-def summary(times: list, base: list) -> dict:
+def summary(times: list, base: list, cpu: list, cpu_base: list) -> dict:
     med = statistics.median(times)
     return {"median_s": med, "min_s": min(times), "max_s": max(times), "n": len(times),
-            "ratio": med / statistics.median(base)}
+            "ratio": med / statistics.median(base), "cpu_median_s": statistics.median(cpu),
+            "cpu_ratio": statistics.median(cpu) / statistics.median(cpu_base)}
 
 
 # -- 1. simulate_many against simulate ------------------------------------------------------
@@ -94,14 +96,17 @@ def bench_strokes(quick: bool, repeats: int) -> dict:
     for name, (ps, lams) in stroke_sets(quick).items():
         tasks = {"64 x simulate": lambda: [le.simulate(p, lam) for p, lam in zip(ps, lams)],
                  "simulate_many (N = 64)": lambda: le.simulate_many(ps, lams)}
-        times = round_robin(tasks, repeats)
+        cpu: dict = {}
+        times = round_robin(tasks, repeats, cpu=cpu)
         one, many = tasks["64 x simulate"](), tasks["simulate_many (N = 64)"]()
         ref = [le.simulate(p, lam, options=tight) for p, lam in zip(ps, lams)]
         diff = max(abs(a.x_max - b.x_max) for a, b in zip(many, one))
         out[name] = {
             "n": N_POINTS,
-            "simulate": summary(times["64 x simulate"], times["64 x simulate"]),
-            "simulate_many": summary(times["simulate_many (N = 64)"], times["64 x simulate"]),
+            "simulate": summary(times["64 x simulate"], times["64 x simulate"],
+                                cpu["64 x simulate"], cpu["64 x simulate"]),
+            "simulate_many": summary(times["simulate_many (N = 64)"], times["64 x simulate"],
+                                     cpu["simulate_many (N = 64)"], cpu["64 x simulate"]),
             "max_x_max_diff": diff,
             "max_t_turn_rel_diff": max(abs(a.t_turn / b.t_turn - 1) for a, b in zip(many, one)),
             "max_dx_max_dlam_rel_diff": max(abs(a.dx_max_dlam / b.dx_max_dlam - 1)
@@ -182,14 +187,16 @@ def bench_map(quick: bool, repeats: int, workers: int | None) -> dict:
             lambda: batched_workers(p, qs, xms, workers)
     results = {}
     times = {k: [] for k in tasks}
+    cpu = {k: [] for k in tasks}
     for f in list(tasks.values())[:2]:
         f()                                 # warm-up: every CasADi function built
     for r in range(repeats):
         names = list(tasks)[r % len(tasks):] + list(tasks)[:r % len(tasks)]
         for k in names:
-            t0 = time.perf_counter()
+            c0, t0 = time.process_time(), time.perf_counter()
             results[k] = tasks[k]()
             times[k].append(time.perf_counter() - t0)
+            cpu[k].append(time.process_time() - c0)     # this process only (not the workers')
     base = times["serial loop of le.solve"]
     ser = results["serial loop of le.solve"]
     out = {"n_points": n, "grid": {"q_in": qs.tolist(), "x_m": xms.tolist()}, "runs": {}}
@@ -205,9 +212,10 @@ def bench_map(quick: bool, repeats: int, workers: int | None) -> dict:
                     slope = abs(le.simulate(p.replace(q_in=qs[key[0]], x_m=xms[key[1]]),
                                             r.lam).dx_max_dlam)
                     within &= d <= 2 * C.TOL / slope + 1e-13
-        s = summary(times[k], base)
+        s = summary(times[k], base, cpu[k], cpu["serial loop of le.solve"])
         out["runs"][k] = {**s, "points_per_s": n / s["median_s"],
                           "speedup": statistics.median(base) / s["median_s"],
+                          "cpu_speedup": 1.0 / s["cpu_ratio"],
                           "n_sim_per_point": float(np.mean([r.n_sim for r in rows.values()])),
                           "n_batched": sum(bool(r.info.get("batched")) for r in rows.values()),
                           "all_converged": all(conv), "n_failed": conv.count(False),
@@ -236,13 +244,13 @@ def main(argv=None) -> int:
     print(C.machine_line(m))
     strokes = bench_strokes(args.quick, reps_strokes)
     print(f"\n1. {N_POINTS} strokes: simulate_many against {N_POINTS} simulate calls"
-          "                 ms per call (min - max)   ratio")
+          "                 ms per call (min - max)   ratio  cpu ratio")
     for name, r in strokes.items():
         print(f"  {name}")
         for k in ("simulate", "simulate_many"):
             t = r[k]
             print(f"    {k:<18}{ms(t['median_s'])} ({ms(t['min_s'])} - {ms(t['max_s'])})"
-                  f"{t['ratio']:>8.3f}")
+                  f"{t['ratio']:>8.3f}{t['cpu_ratio']:>11.3f}")
         print(f"    max |x_max diff| {r['max_x_max_diff']:.1e} m (errors against 100x tighter "
               f"tolerances: simulate {r['simulate_error_vs_tight']:.1e} m, simulate_many "
               f"{r['simulate_many_error_vs_tight']:.1e} m); t_turn {r['max_t_turn_rel_diff']:.1e}"
@@ -252,10 +260,11 @@ def main(argv=None) -> int:
     print(f"\n2. {mp['n_points']}-point load map (q_in x x_m, c_e = {C_E:g} N s/m), newton, tol "
           f"{C.TOL:g} m, warm starts")
     print(f"  {'run':<36}{'median s':>9}{'min':>8}{'max':>8}{'points/s':>10}{'speed-up':>10}"
-          f"{'strokes/pt':>12}  converged  max |lam - lam_serial|")
+          f"{'cpu speed-up':>14}{'strokes/pt':>12}  converged  max |lam - lam_serial|")
     for k, r in mp["runs"].items():
         print(f"  {k:<36}{r['median_s']:>9.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
-              f"{r['points_per_s']:>10.1f}{r['speedup']:>10.2f}{r['n_sim_per_point']:>12.2f}  "
+              f"{r['points_per_s']:>10.1f}{r['speedup']:>10.2f}{r['cpu_speedup']:>14.2f}"
+              f"{r['n_sim_per_point']:>12.2f}  "
               f"{'all' if r['all_converged'] else str(r['n_failed']) + ' NOT':<9}  "
               f"{r['max_lam_diff_vs_serial']:.1e}"
               f"{'' if r['lam_diff_within_tol'] else ' (beyond 2 tol/|dx_max/dlam|)'}")

@@ -45,7 +45,8 @@ import numpy as np
 
 from .limits import IntegrationError
 from .params import EngineParams, ParameterError, check_int, check_positive
-from .stroke import SimOptions, SimResult, _integrator, _plan, _values, simulate
+from .stroke import (SimOptions, SimResult, _integrator, _plan, _stacked, _t_estimates,
+                     _values, simulate)
 
 __all__ = ["simulate_many", "solve_many", "MAX_COPIES"]
 
@@ -117,6 +118,13 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
     ps = _per_point(p, n, "p")
     guesses = _guesses(t_guesses, n)
     opts = options or SimOptions()
+    # The estimate simulate makes without a guess, for all points in one pass.
+    need = [i for i in range(n) if guesses[i] is None]
+    if need:
+        est = _t_estimates(_stacked([ps[i] for i in need]),
+                           np.array([lams[i] for i in need])[:, None])
+        for i, t in zip(need, est):
+            guesses[i] = float(t) if math.isfinite(t) and t > 0 else None
     out: list = [None] * n
     plans = {}
     for i in range(n):
@@ -134,7 +142,7 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
 
 
 def _copies(n: int) -> int:
-    """Stacked size for ``n`` requests: 1, 2, 4, 8, then multiples of 8 (few integrators to build)."""
+    """Stacked size for ``n`` requests: 1, 2, 4, 8, then multiples of 8 (few to build)."""
     return 1 << (n - 1).bit_length() if n <= 8 else 8 * -(-n // 8)
 
 

@@ -33,6 +33,7 @@ import dataclasses
 import functools
 import math
 import re
+import types
 
 import casadi as ca
 import numpy as np
@@ -275,8 +276,28 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
     return math.sqrt(2 * p.m_s * d * fe / (f0 * s)) + math.sqrt(2 * p.m_s * d * f0 / (fe * s))
 
 
+_EST_U = np.linspace(0.0, 1.0, 257)
+_EST_G = 1.0 - (1.0 - _EST_U) ** 2 * (1 - 1e-9) - 1e-9      # grid dense near the kickback head
+_EST_TH = (np.arange(32) + 0.5) * math.pi / 32
+
+
 def _t_estimate(p: EngineParams, lam: float) -> float:
-    """A rough stroke time, s, for the first chunk's horizon (load ignored).
+    """A rough stroke time, s, for the first chunk's horizon: see :func:`_t_estimates`."""
+    return float(_t_estimates(p, lam)[0])
+
+
+def _stacked(ps: list) -> types.SimpleNamespace:
+    """Parameter sets as one namespace of ``(N, 1)`` arrays, for the model's forces."""
+    values = np.array([_values(q) for q in ps], dtype=float)
+    return types.SimpleNamespace(**{k: values[:, i:i + 1]
+                                    for i, k in enumerate(EngineParams.keys())})
+
+
+def _t_estimates(p, lam) -> np.ndarray:
+    """Rough stroke times, s (load ignored; nan where the estimate finds no turn).
+
+    ``p`` is one EngineParams (``lam`` a number) or :func:`_stacked` parameter
+    sets (``lam`` an ``(N, 1)`` array): one NumPy pass for all.
 
     The work ``W(x) = int F dx`` by the trapezoid rule on a grid dense near
     the kickback head, its first root ``x_e``, then ``t = int dx / v`` with
@@ -284,18 +305,29 @@ def _t_estimate(p: EngineParams, lam: float) -> float:
     which removes the ``1/sqrt`` ends. Measured within a few % of the stroke
     time; the answer does not depend on it, only the cost.
     """
-    u = np.linspace(0.0, 1.0, 257)
-    x = p.x0 + (p.x_m - p.x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
+    x = p.x0 + (p.x_m - p.x0) * _EST_G                    # (N, 257)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
-    w = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(x))))
-    j = int(np.argmax(w[1:] <= 0)) + 1
-    if w[j] > 0:
-        return math.nan
-    x_e = x[j - 1] + (x[j] - x[j - 1]) * w[j - 1] / (w[j - 1] - w[j])
-    th = (np.arange(32) + 0.5) * math.pi / 32
-    xs = p.x0 + (x_e - p.x0) * (1 - np.cos(th)) / 2
-    ws = np.maximum(np.interp(xs, x, w), 1e-300)
-    return float(np.sum((x_e - p.x0) / 2 * np.sin(th) / np.sqrt(2 * ws / p.m_s)) * math.pi / 32)
+    w = np.zeros(x.shape)
+    np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=1, out=w[:, 1:])
+    rows = np.arange(x.shape[0])[:, None]
+    j = np.argmax(w[:, 1:] <= 0, axis=1)[:, None] + 1
+    w0, w1, xa, xb = w[rows, j - 1], w[rows, j], x[rows, j - 1], x[rows, j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_e = xa + (xb - xa) * w0 / (w0 - w1)
+        xs = p.x0 + (x_e - p.x0) * _EST_C
+        # W at xs, linear in x between grid points: xs's grid index from the grid's formula
+        g = np.clip((xs - p.x0) / (p.x_m - p.x0), 0.0, _EST_G[0, -1])
+        k = np.clip((256 * (1 - np.sqrt((1 - 1e-9 - g) / (1 - 1e-9)))).astype(int), 0, 255)
+        xk, xk1, wk, wk1 = x[rows, k], x[rows, k + 1], w[rows, k], w[rows, k + 1]
+        ws = np.maximum(wk + (wk1 - wk) * (xs - xk) / (xk1 - xk), 1e-300)
+        t = (x_e[:, 0] - np.ravel(p.x0) * np.ones(len(x_e))) / 2 * \
+            np.sum(_EST_S / np.sqrt(2 * ws / p.m_s), axis=1) * math.pi / 32
+    return np.where(w1[:, 0] <= 0, t, math.nan)
+
+
+_EST_G = (1.0 - (1.0 - np.linspace(0.0, 1.0, 257)) ** 2 * (1 - 1e-9) - 1e-9)[None, :]
+_EST_TH = (np.arange(32) + 0.5) * math.pi / 32
+_EST_C, _EST_S = (1 - np.cos(_EST_TH)) / 2, np.sin(_EST_TH)
 
 
 def _hermite_root(h, v0, a0, v1, a1):
@@ -473,8 +505,8 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
         T0 = 0.25 * N * t_lb
     else:
         raise IntegrationError(lam, "turning point bracket did not settle")
-    x, v, sv, wd, t_turn, delta = yield from _newton_on_time(st, t, w, k, beyond)
-    x_max = x + v * delta + 0.5 * st.accel(x, v) * delta ** 2
+    x, v, a, sv, wd, t_turn, delta = yield from _newton_on_time(st, t, w, k, beyond)
+    x_max = x + v * delta + 0.5 * a * delta ** 2
     if x_max > x_head:
         raise head_error(p, lam)
     energy, dx = _balance(st, x_max, x, v, sv, wd, delta)
@@ -555,23 +587,24 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
     Each step is one short integration; a grid point already close enough
     to the turn for the final Taylor step needs none.
 
-    Returns ``(x, v, sv, state, t_turn, delta)``: the state at ``t_turn -
-    delta`` from which a second-order Taylor step ``delta`` reaches ``v = 0``.
+    Returns ``(x, v, a, sv, state, t_turn, delta)``: the state at ``t_turn -
+    delta`` (and ``a = dv/dt`` there) from which a second-order Taylor step
+    ``delta`` reaches ``v = 0``.
     """
     p = st.p
     wk, tk = w[:, k], t[k]
+    acc = {j: st.accel(*w[:2, j]) for j in ((k,) if beyond is not None else (k, k + 1))}
     if beyond is None:
         lo, hi = 0.0, t[k + 1] - tk
-        d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
+        d = _hermite_root(hi, wk[1], acc[k], w[1, k + 1], acc[k + 1])
         near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
     else:
         lo, hi, d, near = 0.0, math.inf, beyond, (k,)
     for j in near:                  # a grid point within the Taylor step of the turn
-        x, v = w[:2, j]
-        a = st.accel(x, v)
+        x, v, a = w[0, j], w[1, j], acc[j]
         delta = -v / a if a < 0 else math.inf
         if _taylor_close(p, t[j], x, a, delta):
-            return x, v, w[3, j], w[:, j], t[j] + delta, delta
+            return x, v, a, w[3, j], w[:, j], t[j] + delta, delta
     for _newton in range(100):
         _, wd = yield wk, d, True
         wd = wd[:, -1]
@@ -579,7 +612,7 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         a = st.accel(x, v)
         delta = -v / a if a < 0 else math.inf
         if _taylor_close(p, tk + d, x, a, delta):
-            return x, v, sv, wd, tk + d + delta, delta
+            return x, v, a, sv, wd, tk + d + delta, delta
         lo, hi = (d, hi) if v > 0 else (lo, d)
         if lo < d + delta < hi:
             d = d + delta
