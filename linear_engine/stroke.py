@@ -186,7 +186,7 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
         y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
         dyn = ca.vec(one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies)))
     dae = {"x": y, "p": par, "ode": dyn}
-    grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
+    grid = _grid(opts.n_grid)
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
           "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
@@ -203,6 +203,21 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     # the end point only (the short Newton steps: half the call's overhead).
     return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
             ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), grid)
+
+
+#: The first chunk ends at ``_LEAD`` times the expected turning time, and the
+#: last ``_DENSE_SHARE`` of every chunk carries ``_DENSE_POINTS`` more output
+#: points: the turn then usually falls between two outputs so close that the
+#: quintic through their states locates it (see _dense_turn), with no
+#: integration after the chunk. CVODES's outputs are interpolated, not steps.
+_LEAD, _DENSE_SHARE, _DENSE_POINTS = 1.03, 0.08, 64
+
+
+def _grid(n_grid: int) -> np.ndarray:
+    """Output times in ``(0, 1]``: ``n_grid`` uniform, more near the end."""
+    dense = np.linspace(1.0 - _DENSE_SHARE, 1.0, _DENSE_POINTS + 1)
+    uniform = np.linspace(0.0, 1.0, n_grid + 1)[1:]
+    return np.union1d(uniform[uniform < dense[0] - 1e-12], dense)
 
 
 @functools.lru_cache(maxsize=64)
@@ -479,7 +494,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
     # estimate (only computed then).
     estimate = None if t_guess and t_guess > 0 else _t_estimate(p, lam)
-    T0 = t_guess if estimate is None else estimate
+    T0 = _LEAD * (t_guess if estimate is None else estimate)
     if not math.isfinite(T0) or T0 <= 0:
         # A free flight, or for a stroke too short for the estimate's grid
         # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
@@ -493,7 +508,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     for _attempt in range(8):
         t, w, beyond = yield from _chunks(st, T0, x_head, rest, extrapolate)
         # (a guess below a quarter of the stroke took at least three chunks)
-        if estimate is None and w.shape[1] > 2 * N + 1 and \
+        if estimate is None and w.shape[1] > 2 * len(st.frac) + 1 and \
                 T0 < 0.25 * (estimate := _t_estimate(p, lam)):
             T0 = estimate                   # a guess far too short: start again
             continue
@@ -502,7 +517,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
         t_lb = _t_lower_bound(p, lam, w[0, min(k + 1, w.shape[1] - 1)], f0)
         if T0 / N <= 0.5 * t_lb:
             break
-        T0 = 0.25 * N * t_lb
+        T0 = 0.25 * N * t_lb        # (then the turn lies in the uniform part: Newton finds it)
     else:
         raise IntegrationError(lam, "turning point bracket did not settle")
     x, v, a, sv, wd, t_turn, delta = yield from _newton_on_time(st, t, w, k, beyond)
@@ -537,7 +552,8 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
             return np.concatenate(ts), np.concatenate(ws, axis=1), None
         if extrapolate:
             h = t[-1] - t[-2]
-            d = _turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]))
+            d = _turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]),
+                            1.0 + 4 * T / st.opts.n_grid / h)
             if d is not None:
                 return np.concatenate(ts), np.concatenate(ws, axis=1), d
         if rest is not None and rest[1] > 0:
@@ -552,10 +568,11 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
     raise IntegrationError(lam, "no turning point found (v stayed > 0)")
 
 
-def _turn_after(h, v0, a0, v1, a1) -> float | None:
+def _turn_after(h, v0, a0, v1, a1, s_max) -> float | None:
     """Time after the end of a step of length ``h`` (``v0, v1 > 0``) to the root of
     the step's cubic Hermite interpolant of ``v`` extended beyond it, if that
-    root lies within four more steps with ``v`` falling; else None.
+    root lies within ``(s_max - 1) h`` (four uniform grid steps) with ``v``
+    falling; else None.
     """
     if not a1 < 0:
         return None
@@ -569,7 +586,7 @@ def _turn_after(h, v0, a0, v1, a1) -> float | None:
             return None
         step = f / df
         s -= step
-        if not 1.0 < s <= 5.0:
+        if not 1.0 < s <= s_max:
             return None
         if abs(step) <= 1e-15 * s:
             break
@@ -600,6 +617,10 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
     else:
         lo, hi, d, near = 0.0, math.inf, beyond, (k,)
+    if beyond is None:
+        turn = _dense_turn(st, t, w, k, acc)
+        if turn is not None:
+            return turn
     for j in near:                  # a grid point within the Taylor step of the turn
         x, v, a = w[0, j], w[1, j], acc[j]
         delta = -v / a if a < 0 else math.inf
@@ -619,6 +640,56 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         else:
             d = 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
     raise IntegrationError(st.lam, "Newton on the turning time did not converge")
+
+
+def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict):
+    """The turn in ``(t[k], t[k + 1])`` from the quintic Hermite interpolant of
+    ``x`` through both outputs' ``x, v, dv/dt``, when that step ``h`` is short
+    against the local period (``h sqrt(k/m_s) + h c_e/m_s <= 0.02``, ``k`` the
+    stiffness): its error, about ``(h omega)^6 x_m / 46080``, is then below
+    1e-16 m. None otherwise (Newton on the time finds the turn).
+
+    Returns what :func:`_newton_on_time` returns, with ``delta = 0``.
+    """
+    p = st.p
+    h = t[k + 1] - t[k]
+    x0, v0, x1, v1 = w[0, k], w[1, k], w[0, k + 1], w[1, k + 1]
+    omega = math.sqrt(max(stiffness(p, st.lam, x1), 0.0) / p.m_s) + p.c_e / p.m_s
+    if not h * omega <= 0.02:
+        return None
+    d0, d1, dd0, dd1 = v0 * h, v1 * h, acc[k] * h * h, acc[k + 1] * h * h
+    D = x1 - x0
+    c = (x0, d0, dd0 / 2, 10 * D - 6 * d0 - 4 * d1 - (3 * dd0 - dd1) / 2,
+         -15 * D + 8 * d0 + 7 * d1 + (3 * dd0 - 2 * dd1) / 2,
+         6 * D - 3 * d0 - 3 * d1 - (dd0 - dd1) / 2)
+    dc = [i * c[i] for i in range(1, 6)]            # h v(s), s in [0, 1]
+    ddc = [i * dc[i] for i in range(1, 5)]          # h^2 dv/dt(s)
+
+    def poly(cs, s):
+        r = 0.0
+        for coef in reversed(cs):
+            r = r * s + coef
+        return r
+    lo, hi, s = 0.0, 1.0, _hermite_root(h, v0, acc[k], v1, acc[k + 1]) / h
+    for _ in range(60):             # Newton kept inside the sign-change bracket
+        f = poly(dc, s)
+        lo, hi = (s, hi) if f > 0 else (lo, s)
+        df = poly(ddc, s)
+        step = s - f / df if df != 0 else -1.0
+        s_new = step if lo < step < hi else 0.5 * (lo + hi)
+        if abs(s_new - s) <= 1e-16:
+            break
+        s = s_new
+    x_max, a = poly(c, s), poly(ddc, s) / (h * h)
+    state = w[:, k] + s * (w[:, k + 1] - w[:, k])
+    state[:2] = x_max, 0.0
+    if st.load and st.opts.sensitivities:
+        # dE_load/dlam by its cubic Hermite interpolant (its rate 2 c_e v Sv at both ends)
+        e0, e1 = w[4, k], w[4, k + 1]
+        r0, r1 = (2 * p.c_e * w[1, j] * w[3, j] * h for j in (k, k + 1))
+        state[4] = (e0 + s * r0 + s * s * (3 * (e1 - e0) - 2 * r0 - r1)
+                    + s ** 3 * (2 * (e0 - e1) + r0 + r1))
+    return x_max, 0.0, a, state[3], state, t[k] + s * h, 0.0
 
 
 def _taylor_close(p, t, x, a, delta) -> bool:
