@@ -7,14 +7,15 @@ horizon ``T`` so that one integrator, built once on symbolic parameters,
 serves every parameter set, ``lam`` and horizon.
 
 The turning point is found without integrator events (docs/numerics.md):
-integrate on a grid until ``v`` changes sign from + to -, then Newton on the
-time ``d`` after the last grid point where ``v > 0`` (``dv/dt = F/m_s`` is
-known from the state, so each step is one short integration), and a final
-Taylor correction that needs no integration. The first chunk ends at the
-expected turning time (a nearby ``lam``'s, or an estimate), so that the turn
-lies in its last steps or just past its end, where Newton starts from the
-end state; a grid point that already lies within the Taylor step of the
-turn needs no Newton step at all.
+integrate on a grid until ``v`` changes sign from + to -. The first chunk
+ends just past the expected turning time (a nearby ``lam``'s, or an
+estimate) and its last part carries dense output points, so that the turn
+usually lies between two outputs close enough for the quintic Hermite
+interpolant of ``x`` through their ``x, v, dv/dt`` to locate it: one
+integration. Otherwise Newton on the time ``d`` after the last output
+where ``v > 0`` (``dv/dt = F/m_s`` is known from the state, so each step is
+one short integration; from the chunk's end when the turn lies just past
+it), and a final Taylor correction that needs no integration.
 
 No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
@@ -61,8 +62,9 @@ class SimOptions:
         Linear multistep method. Adams with functional iteration measured
         3x faster than BDF/Newton on this non-stiff problem.
     n_grid : int
-        Output points per integration chunk: the turning point is bracketed
-        on this grid and the trajectory is returned on it.
+        Uniform output points per integration chunk (plus a fixed number of
+        dense ones over its last part): the turning point is bracketed on
+        this grid and the trajectory is returned on it.
     max_num_steps : int
         CVODES step limit per chunk.
     sensitivities : bool
