@@ -200,17 +200,18 @@ class _Batch:
             for i in idx:                   # which point failed is not known: each alone
                 self._alone(i)
             return
-        xf = np.array(r["xf"])
         ny = len(x0s[0])
+        ws = np.array(r["xf"])[:len(idx) * ny].reshape(len(idx), ny, -1) * \
+            np.array(scales)[:, :, None]
+        finite = np.isfinite(ws).all(axis=(1, 2))
         for j, (i, st) in enumerate(zip(idx, sts)):
             w0, T, _ = current[i]
             st.calls += 1
             st.w0 = w0
-            w = xf[j * ny:(j + 1) * ny] * scales[j][:, None]
-            if not np.all(np.isfinite(w)):
+            if not finite[j]:
                 self._alone(i)
                 continue
-            self._advance(i, ((T if end_only else T * frac), w))
+            self._advance(i, ((T if end_only else T * frac), ws[j]))
 
 
 # -- many Newton solves in lock-step ---------------------------------------------------------

@@ -620,7 +620,7 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
     else:
         lo, hi, d, near = 0.0, math.inf, beyond, (k,)
     if beyond is None:
-        turn = _dense_turn(st, t, w, k, acc)
+        turn = _dense_turn(st, t, w, k, acc, d / hi)
         if turn is not None:
             return turn
     for j in near:                  # a grid point within the Taylor step of the turn
@@ -644,21 +644,23 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
     raise IntegrationError(st.lam, "Newton on the turning time did not converge")
 
 
-def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict):
+def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict, s: float):
     """The turn in ``(t[k], t[k + 1])`` from the quintic Hermite interpolant of
     ``x`` through both outputs' ``x, v, dv/dt``, when that step ``h`` is short
-    against the local period (``h sqrt(k/m_s) + h c_e/m_s <= 0.02``, ``k`` the
-    stiffness): its error, about ``(h omega)^6 x_m / 46080``, is then below
-    1e-16 m. None otherwise (Newton on the time finds the turn).
+    against the motion's time scale ``1/omega``: then the cubic Hermite
+    interpolant through ``x, v`` alone agrees with it at the turn to
+    ``1e-10 x_m`` (its error is ~``(h omega)^4 x_m / 384``), which puts
+    ``h omega`` below ~0.02 and the quintic's own error, ~``(h omega)^6 x_m /
+    46080``, below 1e-16 m. None otherwise (Newton on the time finds the turn).
 
+    ``s``: the cubic Hermite root of ``v`` in the step, as a fraction of it.
     Returns what :func:`_newton_on_time` returns, with ``delta = 0``.
     """
     p = st.p
     h = t[k + 1] - t[k]
     x0, v0, x1, v1 = w[0, k], w[1, k], w[0, k + 1], w[1, k + 1]
-    omega = math.sqrt(max(stiffness(p, st.lam, x1), 0.0) / p.m_s) + p.c_e / p.m_s
-    if not h * omega <= 0.02:
-        return None
+    if h > (t[-1] - t[0]) * 2 * _DENSE_SHARE / _DENSE_POINTS:
+        return None                 # a uniform step: too long
     d0, d1, dd0, dd1 = v0 * h, v1 * h, acc[k] * h * h, acc[k + 1] * h * h
     D = x1 - x0
     c = (x0, d0, dd0 / 2, 10 * D - 6 * d0 - 4 * d1 - (3 * dd0 - dd1) / 2,
@@ -672,17 +674,21 @@ def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict):
         for coef in reversed(cs):
             r = r * s + coef
         return r
-    lo, hi, s = 0.0, 1.0, _hermite_root(h, v0, acc[k], v1, acc[k + 1]) / h
+    lo, hi = 0.0, 1.0
     for _ in range(60):             # Newton kept inside the sign-change bracket
         f = poly(dc, s)
         lo, hi = (s, hi) if f > 0 else (lo, s)
         df = poly(ddc, s)
         step = s - f / df if df != 0 else -1.0
         s_new = step if lo < step < hi else 0.5 * (lo + hi)
-        if abs(s_new - s) <= 1e-16:
+        if abs(s_new - s) <= 1e-15:
+            s = s_new
             break
         s = s_new
     x_max, a = poly(c, s), poly(ddc, s) / (h * h)
+    D = x1 - x0
+    if not abs(x_max - poly((x0, d0, 3 * D - 2 * d0 - d1, d0 + d1 - 2 * D), s)) <= 1e-10 * p.x_m:
+        return None
     state = w[:, k] + s * (w[:, k + 1] - w[:, k])
     state[:2] = x_max, 0.0
     if st.load and st.opts.sensitivities:
