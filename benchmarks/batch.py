@@ -215,7 +215,8 @@ def bench_map(quick: bool, repeats: int, workers: int | None) -> dict:
         s = summary(times[k], base, cpu[k], cpu["serial loop of le.solve"])
         out["runs"][k] = {**s, "points_per_s": n / s["median_s"],
                           "speedup": statistics.median(base) / s["median_s"],
-                          "cpu_speedup": 1.0 / s["cpu_ratio"],
+                          # the workers' CPU time is not this process's: no CPU ratio there
+                          "cpu_speedup": None if "processes" in k else 1.0 / s["cpu_ratio"],
                           "n_sim_per_point": float(np.mean([r.n_sim for r in rows.values()])),
                           "n_batched": sum(bool(r.info.get("batched")) for r in rows.values()),
                           "all_converged": all(conv), "n_failed": conv.count(False),
@@ -262,8 +263,9 @@ def main(argv=None) -> int:
     print(f"  {'run':<36}{'median s':>9}{'min':>8}{'max':>8}{'points/s':>10}{'speed-up':>10}"
           f"{'cpu speed-up':>14}{'strokes/pt':>12}  converged  max |lam - lam_serial|")
     for k, r in mp["runs"].items():
+        cpu = "-" if r["cpu_speedup"] is None else f"{r['cpu_speedup']:.2f}"
         print(f"  {k:<36}{r['median_s']:>9.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
-              f"{r['points_per_s']:>10.1f}{r['speedup']:>10.2f}{r['cpu_speedup']:>14.2f}"
+              f"{r['points_per_s']:>10.1f}{r['speedup']:>10.2f}{cpu:>14}"
               f"{r['n_sim_per_point']:>12.2f}  "
               f"{'all' if r['all_converged'] else str(r['n_failed']) + ' NOT':<9}  "
               f"{r['max_lam_diff_vs_serial']:.1e}"
