@@ -20,8 +20,10 @@ it), and a final Taylor correction that needs no integration.
 No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
 load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
-from the closed-form kickback work and ``dE_load/dlam = int 2 c_e v Sv dt``
-(a fifth state, integrated only when ``c_e > 0``).
+from the closed-form kickback work and ``dE_v/dlam = int 2 (c_e + c_f) v Sv
+dt`` (a fifth state, integrated only when ``c_e + c_f > 0``; ``E_v`` the
+work of the velocity-proportional forces, of which the load's share
+``c_e / (c_e + c_f)`` is ``energy_out``).
 
 Where a stroke cannot be resolved in double precision it is reported, not
 integrated: a turn within ``HEAD_GAP x_m`` of the kickback head, a start that
@@ -42,7 +44,8 @@ import numpy as np
 from . import model
 from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable, creep_error,
                      free_stroke_reaches_head, free_work, head_error, rest_point, stiffness)
-from .params import EngineParams, ParameterError, check_int, check_positive
+from .params import (EngineParams, ParameterError, check_int, check_positive, kick_head,
+                     kick_index)
 
 __all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
 
@@ -162,7 +165,8 @@ def _ode(opts: SimOptions, load: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
                         ca.vertcat(unscale * y[:2], unscale * y[2:4]))
     if load and opts.sensitivities:
         v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
-        dyn = ca.vertcat(dyn, T * 2 * P.c_e * v * sv / _E_SCALE)
+        # the velocity-proportional forces (load, viscous friction) alike
+        dyn = ca.vertcat(dyn, T * 2 * (P.c_e + P.c_f) * v * sv / _E_SCALE)
     return y, ca.vertcat(lam, T, pvec), dyn
 
 
@@ -225,7 +229,7 @@ def _grid(n_grid: int) -> np.ndarray:
 @functools.lru_cache(maxsize=64)
 def _values(p: EngineParams) -> list:
     """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
-    return [getattr(p, k) for k in EngineParams.keys()]
+    return list(p.resolved().values())
 
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
@@ -236,7 +240,7 @@ class _Stroke:
 
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
-        self.load = p.c_e > 0
+        self.load = p.c_e + p.c_f > 0        # velocity-proportional forces
         self.I, self.I_end, self.frac = _integrator(opts, self.load)
         self.ny = _n_states(opts, self.load)
         self.par = None             # the parameter vector as one DM (run sets its T)
@@ -322,7 +326,7 @@ def _t_estimates(p, lam) -> np.ndarray:
     which removes the ``1/sqrt`` ends. Measured within a few % of the stroke
     time; the answer does not depend on it, only the cost.
     """
-    x = p.x0 + (p.x_m - p.x0) * _EST_G                    # (N, 257)
+    x = p.x0 + (kick_head(p) - p.x0) * _EST_G             # (N, 257)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
     w = np.zeros(x.shape)
     np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=1, out=w[:, 1:])
@@ -333,7 +337,7 @@ def _t_estimates(p, lam) -> np.ndarray:
         x_e = xa + (xb - xa) * w0 / (w0 - w1)
         xs = p.x0 + (x_e - p.x0) * _EST_C
         # W at xs, linear in x between grid points: xs's grid index from the grid's formula
-        g = np.clip((xs - p.x0) / (p.x_m - p.x0), 0.0, _EST_G[0, -1])
+        g = np.clip((xs - p.x0) / (kick_head(p) - p.x0), 0.0, _EST_G[0, -1])
         k = np.clip((256 * (1 - np.sqrt((1 - 1e-9 - g) / (1 - 1e-9)))).astype(int), 0, 255)
         xk, xk1, wk, wk1 = x[rows, k], x[rows, k + 1], w[rows, k], w[rows, k + 1]
         ws = np.maximum(wk + (wk1 - wk) * (xs - xk) / (xk1 - xk), 1e-300)
@@ -457,9 +461,9 @@ def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
     # Where the stroke cannot be resolved (see HEAD_GAP): decided from the
     # closed-form work without the load, exact for c_e = 0 and an upper bound
     # of the stroke otherwise (the load only takes energy out).
-    x_head = p.x_m * (1.0 - HEAD_GAP)
+    x_head = kick_head(p) * (1.0 - HEAD_GAP)
     free_passes = free_stroke_reaches_head(p, lam)
-    if free_passes and p.c_e == 0:
+    if free_passes and p.c_e + p.c_f == 0:
         raise head_error(p, lam)
     rest = None if _underdamped(p, lam) else rest_point(p, lam)
     st = _Stroke(p, lam, opts)
@@ -472,11 +476,13 @@ def _underdamped(p: EngineParams, lam: float) -> bool:
     nothing: it is only consulted for loads near or above critical).
 
     At a rest point ``x_eq`` the push equals ``kick + f_f >= kick``, so the
-    stiffness there is ``>= n kick(x_eq) 2 x_m / (x_m^2 - x_eq^2) >= 2 n
-    kick(x0) / x_m`` (the kickback force grows with ``x``).
+    stiffness there, ``n push / (x_m + x) + n_r kick / (x_mr - x)``, is ``>=
+    min(n, n_r) kick(x_eq) 4 / (x_m + x_mr) >= min(n, n_r) kick(x0) 4 / (x_m +
+    x_mr)`` (the kickback force grows with ``x``).
     """
-    kick0 = lam ** 2 * p.area * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - p.x0)) ** p.n
-    return p.c_e < NEAR_CRITICAL * 2.0 * math.sqrt(2.0 * p.n * kick0 / p.x_m * p.m_s)
+    kick0 = -float(model.force_terms(p, p.x0, 0.0, lam)["kick"])
+    k_low = 4.0 * min(p.n, kick_index(p)) * kick0 / (p.x_m + kick_head(p))
+    return p.c_e + p.c_f < NEAR_CRITICAL * 2.0 * math.sqrt(k_low * p.m_s)
 
 
 def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
@@ -694,7 +700,7 @@ def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict, s: float):
     if st.load and st.opts.sensitivities:
         # dE_load/dlam by its cubic Hermite interpolant (its rate 2 c_e v Sv at both ends)
         e0, e1 = w[4, k], w[4, k + 1]
-        r0, r1 = (2 * p.c_e * w[1, j] * w[3, j] * h for j in (k, k + 1))
+        r0, r1 = (2 * (p.c_e + p.c_f) * w[1, j] * w[3, j] * h for j in (k, k + 1))
         state[4] = (e0 + s * r0 + s * s * (3 * (e1 - e0) - 2 * r0 - r1)
                     + s ** 3 * (2 * (e0 - e1) + r0 + r1))
     return x_max, 0.0, a, state[3], state, t[k] + s * h, 0.0
@@ -709,26 +715,29 @@ def _taylor_close(p, t, x, a, delta) -> bool:
     x_max 3e-10 m off (n = 1.05, lam = 0.315 on paper-eq3, 20% of the gap to
     the head).
     """
-    gap = min(p.x_m - x, p.x_m + x)
+    gap = min(kick_head(p) - x, p.x_m + x)
     return abs(delta) <= 1e-6 * (t + delta) and abs(a) * delta ** 2 <= 1e-6 * gap
 
 
 def _balance(st: "_Stroke", x_max, x, v, sv, wd, delta) -> tuple[float, float]:
     """``(energy_out, dx_max/dlam)`` from the energy balance at the turn.
 
-    ``0 = W(x_max; lam) - E_load`` (``W`` the closed-form work of the position
-    forces and friction, :func:`free_work`) gives the load energy, and
-    differentiated in lam
-        dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_load/dlam) / F(x_max)
-    with ``dE_load/dlam = int 2 c_e v Sv dt`` from the fifth state. ``Sx(t_turn)``
+    ``0 = W(x_max; lam) - E_v`` (``W`` the closed-form work of the position
+    forces and friction, :func:`free_work`; ``E_v = int (c_e + c_f) v^2 dt``
+    the work of the velocity-proportional forces) gives the load's energy,
+    ``c_e / (c_e + c_f) E_v``, and differentiated in lam
+        dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_v/dlam) / F(x_max)
+    with ``dE_v/dlam = int 2 (c_e + c_f) v Sv dt`` from the fifth state. ``Sx(t_turn)``
     is the same number in exact arithmetic, but near the head Sx falls from
     O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of its value (n = 1.05;
     x0 near -x_m); this quotient kept 1e-8.
     """
     p, lam = st.p, st.lam
-    energy = free_work(p, lam, x_max) if st.load else 0.0
+    # The viscous friction c_f v and the load c_e v share the dissipated work
+    # in proportion: both are int c v^2 dt.
+    energy = p.c_e / (p.c_e + p.c_f) * free_work(p, lam, x_max) if p.c_e > 0 else 0.0
     if not st.opts.sensitivities:
         return energy, math.nan
     w_kick = free_work(p, 0.0, x_max) - free_work(p, 1.0, x_max)
-    de_dlam = wd[4] + 2 * p.c_e * v * sv * delta if st.load else 0.0
+    de_dlam = wd[4] + 2 * (p.c_e + p.c_f) * v * sv * delta if st.load else 0.0
     return energy, (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam))
