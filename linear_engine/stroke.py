@@ -7,15 +7,14 @@ horizon ``T`` so that one integrator, built once on symbolic parameters,
 serves every parameter set, ``lam`` and horizon.
 
 The turning point is found without integrator events (docs/numerics.md):
-integrate on a grid until ``v`` changes sign from + to -. The first chunk
-ends just past the expected turning time (a nearby ``lam``'s, or an
-estimate) and its last part carries dense output points, so that the turn
-usually lies between two outputs close enough for the quintic Hermite
-interpolant of ``x`` through their ``x, v, dv/dt`` to locate it: one
-integration. Otherwise Newton on the time ``d`` after the last output
-where ``v > 0`` (``dv/dt = F/m_s`` is known from the state, so each step is
-one short integration; from the chunk's end when the turn lies just past
-it), and a final Taylor correction that needs no integration.
+integrate on a grid until ``v`` changes sign from + to -, then Newton on the
+time ``d`` after the last output where ``v > 0`` (``dv/dt = F/m_s`` is known
+from the state, so each step is one short integration; from the chunk's end
+when the turn lies just past it), and a final Taylor correction that needs
+no integration. The first chunk ends 10% past the expected turning time (a
+nearby ``lam``'s, or an estimate); its last part carries dense output
+points, and a turn that lies between two of them is located by the quintic
+Hermite interpolant of ``x`` through their ``x, v, dv/dt``: no Newton step.
 
 No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
@@ -213,10 +212,16 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 
 #: The first chunk ends at ``_LEAD`` times the expected turning time, and the
 #: last ``_DENSE_SHARE`` of every chunk carries ``_DENSE_POINTS`` more output
-#: points: the turn then usually falls between two outputs so close that the
-#: quintic through their states locates it (see _dense_turn), with no
-#: integration after the chunk. CVODES's outputs are interpolated, not steps.
-_LEAD, _DENSE_SHARE, _DENSE_POINTS = 1.03, 0.08, 64
+#: points: a turn that falls between two outputs so close is located by the
+#: quintic through their states (see _dense_turn), with no integration after
+#: the chunk. CVODES's outputs are interpolated, not steps. A lead of 1.03 or
+#: 1.08 (the turn in the dense part: one integration a stroke) put x_max
+#: farther from the closed form (over 196 strokes of five cases: largest error
+#: 1.2e-13 and 1.4e-13 m, near paper-bdc's root 4.2e-14 and 4.8e-14 m rms)
+#: than 1.1 (8.5e-14 m; 2.9e-14 m rms, as before this lead): there the turn
+#: lies in the uniform part and Newton integrates the stiff bounce afresh from
+#: the grid point before it. Accuracy first: 1.1.
+_LEAD, _DENSE_SHARE, _DENSE_POINTS = 1.1, 0.08, 64
 
 
 def _grid(n_grid: int) -> np.ndarray:
