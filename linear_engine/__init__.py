@@ -8,9 +8,9 @@ The public API lives here::
     r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
 """
-from . import reference
+from . import collection, reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import Iterate, SolveResult
+from .results import Cause, Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
 from .batch import simulate_many, solve_many
@@ -21,7 +21,7 @@ from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_many", "solve_many"]
 __version__ = "0.1.0"

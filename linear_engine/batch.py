@@ -228,7 +228,8 @@ class _Point:
     history: list = dataclasses.field(default_factory=list)
     n_sim: int = 0
     stroke: SimResult | None = None
-    check: float | None = None      # x_max at 10x tighter tolerances, m
+    check: SimResult | None = None  # the decisive stroke, at 10x tighter tolerances
+    err: float | None = None        # its estimated error in x_max, m
 
 
 def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
@@ -273,7 +274,7 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
         On a bad ``tol`` or ``max_iter``, or ``ps``/``t_guesses`` that do not
         match ``lam0s`` in length.
     """
-    from .results import SolveResult
+    from .results import Cause, SolveResult
     from .solvers import DEFAULT_TOL, check_inputs, solve
     from .solvers.base import flat_edge, record
     from .solvers.newton import _step_in_mu
@@ -342,17 +343,17 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     fallback = [i for i in points if i not in done]
     shared = (time.perf_counter() - t_start) / max(len(done), 1)
     for i, pt in done.items():
-        s, checks = pt.stroke, pt.check
-        info = {"batched": True, "n_check": int(checks is not None)}
-        if checks is not None:
-            info["x_max_check"], info["x_max_check_rtol"] = checks, opts.rtol / 10
+        s = pt.check or pt.stroke                   # the decisive stroke
+        info = {"batched": True, "n_check": int(pt.check is not None),
+                "decisive_rtol": opts.rtol / 10 if pt.check is not None else opts.rtol,
+                "integrator_error_estimate": pt.err}
         out[i] = SolveResult(method="newton", lam=pt.lam, x_max=s.x_max,
                              residual=s.x_max - pt.p.x_s, converged=True,
                              iterations=len(pt.history) - 1, n_sim=pt.n_sim + info["n_check"],
                              time_s=shared,
                              message="converged: |x_max - x_s| <= tol (checked with simulate)",
-                             history=tuple(pt.history), lam0=pt.lam0, tol=tol, t_turn=s.t_turn,
-                             energy_out=s.energy_out, info=info)
+                             cause=Cause.CONVERGED, history=tuple(pt.history), lam0=pt.lam0,
+                             tol=tol, t_turn=s.t_turn, energy_out=s.energy_out, info=info)
     for i in fallback:
         r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
                   max_iter=max_iter)
@@ -362,21 +363,25 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
 
 
 def _confirm(done: dict, tol: float, opts: SimOptions) -> None:
-    """``solve``'s re-check at 10x tighter integrator tolerances, batched: the
-    points of ``done`` where it fails (or its stroke does) leave ``done``.
-
-    As in ``solve``, only for a tol near the integrator's accuracy.
+    """``solve``'s re-check, batched (docs/numerics.md, "Tolerance schedule"):
+    for a tol near the integrator's accuracy the decisive stroke is at 10x
+    tighter tolerances, and a point stays converged only if ``|x_max - x_s| +
+    err <= tol`` there, ``err`` the change of ``x_max`` from the stroke the
+    batch ended on (at the same ``lam``); the points where that fails (or
+    the stroke does) leave ``done``.
     """
-    from .solvers import _VERIFY_BELOW
-    idx = [i for i, pt in done.items() if tol < _VERIFY_BELOW * opts.rtol * pt.p.x_m]
+    from .solvers.base import TRUSTED_BELOW
+    idx = [i for i, pt in done.items() if tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m]
     if not idx:
         return
-    fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10,
-                               sensitivities=False)
+    fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10)
     checks = simulate_many([done[i].p for i in idx], [done[i].lam for i in idx], options=fine,
                            t_guesses=[done[i].stroke.t_turn for i in idx])
     for i, s in zip(idx, checks):
-        if isinstance(s, SimResult) and abs(s.x_max - done[i].p.x_s) <= tol:
-            done[i].check = s.x_max
-        else:
-            del done[i]
+        pt = done[i]
+        if isinstance(s, SimResult) and s.moves:
+            err = abs(s.x_max - pt.stroke.x_max)
+            if abs(s.x_max - pt.p.x_s) + err <= tol:
+                pt.check, pt.err = s, err
+                continue
+        del done[i]

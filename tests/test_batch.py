@@ -159,7 +159,9 @@ def test_solve_many_against_closed_form_from_both_starts():
         assert r.lam0 == lam0 and r.history[0].lam == lam0 and r.history[-1].lam == r.lam
         assert r.iterations == len(r.history) - 1
         # the re-check at 10x tighter integrator tolerances, as solve does it
-        assert r.info["n_check"] == 1 and abs(r.info["x_max_check"] - p.x_s) <= 1e-12
+        assert r.info["n_check"] == 1 and r.info["decisive_rtol"] == 1e-13
+        assert abs(r.x_max - p.x_s) + r.info["integrator_error_estimate"] <= 1e-12
+        assert r.cause is le.Cause.CONVERGED
         assert r.info["batched"]
         assert r.n_sim == len(r.history) + 1 - (not reference.moves(p, lam0))   # flat: no stroke
 
