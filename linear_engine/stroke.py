@@ -11,10 +11,8 @@ integrate on a grid until ``v`` changes sign from + to -, then Newton on the
 time ``d`` after the last output where ``v > 0`` (``dv/dt = F/m_s`` is known
 from the state, so each step is one short integration; from the chunk's end
 when the turn lies just past it), and a final Taylor correction that needs
-no integration. The first chunk ends 10% past the expected turning time (a
-nearby ``lam``'s, or an estimate); its last part carries dense output
-points, and a turn that lies between two of them is located by the quintic
-Hermite interpolant of ``x`` through their ``x, v, dv/dt``: no Newton step.
+no integration. The first chunk ends 15% past the expected turning time (a
+nearby ``lam``'s, or an estimate).
 
 No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
@@ -64,9 +62,8 @@ class SimOptions:
         Linear multistep method. Adams with functional iteration measured
         3x faster than BDF/Newton on this non-stiff problem.
     n_grid : int
-        Uniform output points per integration chunk (plus a fixed number of
-        dense ones over its last part): the turning point is bracketed on
-        this grid and the trajectory is returned on it.
+        Output points per integration chunk: the turning point is bracketed
+        on this grid and the trajectory is returned on it.
     max_num_steps : int
         CVODES step limit per chunk.
     sensitivities : bool
@@ -148,8 +145,9 @@ class SimResult:
 # third of the call). Everything else the turn needs follows from the energy
 # balance in closed form (see _finish): no quadratures.
 
-def _ode(opts: SimOptions, load: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
-    """``(y, par, dy/dtau)`` of one scaled stroke, ``par = [lam, T, EngineParams values]``."""
+def _ode(opts: SimOptions, load: bool):
+    """``(y, par, dy/dtau, quad)`` of one scaled stroke, ``par = [lam, T, EngineParams
+    values]``; ``quad`` (None without it) is ``d/dtau`` of ``dE_v/dlam``, J."""
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
@@ -157,26 +155,27 @@ def _ode(opts: SimOptions, load: bool) -> tuple[ca.SX, ca.SX, ca.SX]:
     ds = ca.jtimes(f, z, s) + ca.jacobian(f, lam)              # sensitivity equations
     if not opts.sensitivities:
         ds = ca.SX.zeros(2)
-    y = ca.SX.sym("y", _n_states(opts, load))
+    y = ca.SX.sym("y", 4)
     unscale = ca.vertcat(P.x_m, P.x_m / T)
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
                         ca.vertcat(unscale * y[:2], unscale * y[2:4]))
+    quad = None
     if load and opts.sensitivities:
-        v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
         # the velocity-proportional forces (load, viscous friction) alike
-        dyn = ca.vertcat(dyn, T * 2 * (P.c_e + P.c_f) * v * sv / _E_SCALE)
-    return y, ca.vertcat(lam, T, pvec), dyn
+        v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
+        quad = T * 2 * (P.c_e + P.c_f) * v * sv
+    return y, ca.vertcat(lam, T, pvec), dyn, quad
 
 
-#: Unit of the fifth state, J: so large that its error weight is CVODES's
-#: atol, i.e. it does not steer the step size (as a quadrature without error
-#: control would not): at O(1) the steps it chose put x_max up to 2.1e-13 m
-#: off on loaded strokes (c_e = 40 N s/m on paper-eq3), so scaled 1.1e-13 m.
-_E_SCALE = 1e20
+# dE_v/dlam is a CVODES quadrature (not error-controlled, so it does not
+# change the steps): as a fifth state it measured faster (0.75 against 1.15
+# ms a grid pass with a load) but moved x_max by ~1e-13 m through the steps
+# its error weight chose, which the solvers' tests at tol = 1e-12 m (and the
+# tolerance schedule's error estimates) did not bear.
 
-
-def _n_states(opts: SimOptions, load: bool) -> int:
+def _rows(opts: SimOptions, load: bool) -> int:
+    """Rows of a stroke's physical state: ``x, v, Sx, Sv`` (and ``dE_v/dlam``)."""
     return 5 if load and opts.sensitivities else 4
 
 
@@ -184,13 +183,19 @@ def _n_states(opts: SimOptions, load: bool) -> int:
 def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     """The grid and end-point integrators of one stroke, or of ``copies`` stacked
     strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
-    y, par, dyn = _ode(opts, load)
+    y, par, dyn, quad = _ode(opts, load)
     if copies > 1:
-        one = ca.Function("stroke_rhs", [y, par], [dyn])
+        outs = [dyn] if quad is None else [dyn, quad]
+        one = ca.Function("stroke_rhs", [y, par], outs)
         ny, npar = y.numel(), par.numel()
         y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
-        dyn = ca.vec(one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies)))
+        mapped = one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies))
+        mapped = mapped if isinstance(mapped, (list, tuple)) else [mapped]
+        dyn = ca.vec(mapped[0])
+        quad = None if quad is None else ca.vec(mapped[1])
     dae = {"x": y, "p": par, "ode": dyn}
+    if quad is not None:
+        dae["quad"] = quad
     grid = _grid(opts.n_grid)
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
@@ -210,25 +215,21 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
             ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), grid)
 
 
-#: The first chunk ends at ``_LEAD`` times the expected turning time, and the
-#: last ``_DENSE_SHARE`` of every chunk carries ``_DENSE_POINTS`` more output
-#: points: a turn that falls between two outputs so close is located by the
-#: quintic through their states (see _dense_turn), with no integration after
-#: the chunk. CVODES's outputs are interpolated, not steps. A lead of 1.03 or
-#: 1.08 (the turn in the dense part: one integration a stroke) put x_max
-#: farther from the closed form (over 196 strokes of five cases: largest error
-#: 1.2e-13 and 1.4e-13 m, near paper-bdc's root 4.2e-14 and 4.8e-14 m rms)
-#: than 1.1 (8.5e-14 m; 2.9e-14 m rms, as before this lead): there the turn
-#: lies in the uniform part and Newton integrates the stiff bounce afresh from
-#: the grid point before it. Accuracy first: 1.1.
-_LEAD, _DENSE_SHARE, _DENSE_POINTS = 1.1, 0.08, 64
+#: The first chunk ends at ``_LEAD`` times the expected turning time, so that
+#: the turn lies in its uniform grid and Newton integrates the stiff bounce
+#: afresh from the grid point before it. Ending nearer the turn (1.03, 1.08,
+#: with dense outputs there and the turn from their quintic interpolant: one
+#: integration a stroke) put x_max farther from the closed form (over 196
+#: strokes of five cases, largest error 1.2e-13 and 1.4e-13 m against 8.5e-14
+#: m; near paper-bdc's root 4.2e-14 and 4.8e-14 m rms against 2.5e-14 m),
+#: and the tolerance schedule's error estimate (a coarser level against the
+#: decisive one) no longer matched the decisive level's true error.
+_LEAD = 1.15
 
 
 def _grid(n_grid: int) -> np.ndarray:
-    """Output times in ``(0, 1]``: ``n_grid`` uniform, more near the end."""
-    dense = np.linspace(1.0 - _DENSE_SHARE, 1.0, _DENSE_POINTS + 1)
-    uniform = np.linspace(0.0, 1.0, n_grid + 1)[1:]
-    return np.union1d(uniform[uniform < dense[0] - 1e-12], dense)
+    """Output times in ``(0, 1]``."""
+    return np.linspace(0.0, 1.0, n_grid + 1)[1:]
 
 
 @functools.lru_cache(maxsize=64)
@@ -247,7 +248,7 @@ class _Stroke:
         self.p, self.lam, self.opts = p, lam, opts
         self.load = p.c_e + p.c_f > 0        # velocity-proportional forces
         self.I, self.I_end, self.frac = _integrator(opts, self.load)
-        self.ny = _n_states(opts, self.load)
+        self.ny = _rows(opts, self.load)
         self.par = None             # the parameter vector as one DM (run sets its T)
         self.calls = 0
         self.w0 = self.start = np.zeros(self.ny)
@@ -258,7 +259,7 @@ class _Stroke:
 
     def scale(self, T: float) -> np.ndarray:
         xm = self.p.x_m
-        return np.array([xm, xm / T, xm, xm / T, _E_SCALE][:self.ny])
+        return np.array([xm, xm / T, xm, xm / T])
 
     def run(self, w0: np.ndarray, T: float, end_only: bool = False):
         """Integrate from physical ``w0 = [x, v, Sx, Sv(, dE_load/dlam)]`` over ``T`` seconds.
@@ -273,7 +274,7 @@ class _Stroke:
             self.par = ca.DM([self.lam, T] + _values(self.p))
         self.par[1] = T
         try:
-            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=self.par)
+            r = (self.I_end if end_only else self.I)(x0=w0[:4] / sc, p=self.par)
         except RuntimeError as exc:
             m = _CV_FLAG.search(str(exc))
             reason = m.group(0) if m else str(exc).splitlines()[-1]
@@ -282,6 +283,8 @@ class _Stroke:
                            "within one chunk of the stroke)")
             raise IntegrationError(self.lam, reason) from None
         w = np.array(r["xf"]) * sc[:, None]
+        if self.ny > 4:                 # the quadrature, accumulated from w0's
+            w = np.vstack((w, w0[4] + np.array(r["qf"])))
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
         return (T if end_only else T * self.frac), w
@@ -302,9 +305,6 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
     return math.sqrt(2 * p.m_s * d * fe / (f0 * s)) + math.sqrt(2 * p.m_s * d * f0 / (fe * s))
 
 
-_EST_U = np.linspace(0.0, 1.0, 257)
-_EST_G = 1.0 - (1.0 - _EST_U) ** 2 * (1 - 1e-9) - 1e-9      # grid dense near the kickback head
-_EST_TH = (np.arange(32) + 0.5) * math.pi / 32
 
 
 def _t_estimate(p: EngineParams, lam: float) -> float:
@@ -632,10 +632,6 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
     else:
         lo, hi, d, near = 0.0, math.inf, beyond, (k,)
-    if beyond is None:
-        turn = _dense_turn(st, t, w, k, acc, d / hi)
-        if turn is not None:
-            return turn
     for j in near:                  # a grid point within the Taylor step of the turn
         x, v, a = w[0, j], w[1, j], acc[j]
         delta = -v / a if a < 0 else math.inf
@@ -655,62 +651,6 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         else:
             d = 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
     raise IntegrationError(st.lam, "Newton on the turning time did not converge")
-
-
-def _dense_turn(st: "_Stroke", t, w, k: int, acc: dict, s: float):
-    """The turn in ``(t[k], t[k + 1])`` from the quintic Hermite interpolant of
-    ``x`` through both outputs' ``x, v, dv/dt``, when that step ``h`` is short
-    against the motion's time scale ``1/omega``: then the cubic Hermite
-    interpolant through ``x, v`` alone agrees with it at the turn to
-    ``1e-10 x_m`` (its error is ~``(h omega)^4 x_m / 384``), which puts
-    ``h omega`` below ~0.02 and the quintic's own error, ~``(h omega)^6 x_m /
-    46080``, below 1e-16 m. None otherwise (Newton on the time finds the turn).
-
-    ``s``: the cubic Hermite root of ``v`` in the step, as a fraction of it.
-    Returns what :func:`_newton_on_time` returns, with ``delta = 0``.
-    """
-    p = st.p
-    h = t[k + 1] - t[k]
-    x0, v0, x1, v1 = w[0, k], w[1, k], w[0, k + 1], w[1, k + 1]
-    if h > (t[-1] - t[0]) * 2 * _DENSE_SHARE / _DENSE_POINTS:
-        return None                 # a uniform step: too long
-    d0, d1, dd0, dd1 = v0 * h, v1 * h, acc[k] * h * h, acc[k + 1] * h * h
-    D = x1 - x0
-    c = (x0, d0, dd0 / 2, 10 * D - 6 * d0 - 4 * d1 - (3 * dd0 - dd1) / 2,
-         -15 * D + 8 * d0 + 7 * d1 + (3 * dd0 - 2 * dd1) / 2,
-         6 * D - 3 * d0 - 3 * d1 - (dd0 - dd1) / 2)
-    dc = [i * c[i] for i in range(1, 6)]            # h v(s), s in [0, 1]
-    ddc = [i * dc[i] for i in range(1, 5)]          # h^2 dv/dt(s)
-
-    def poly(cs, s):
-        r = 0.0
-        for coef in reversed(cs):
-            r = r * s + coef
-        return r
-    lo, hi = 0.0, 1.0
-    for _ in range(60):             # Newton kept inside the sign-change bracket
-        f = poly(dc, s)
-        lo, hi = (s, hi) if f > 0 else (lo, s)
-        df = poly(ddc, s)
-        step = s - f / df if df != 0 else -1.0
-        s_new = step if lo < step < hi else 0.5 * (lo + hi)
-        if abs(s_new - s) <= 1e-15:
-            s = s_new
-            break
-        s = s_new
-    x_max, a = poly(c, s), poly(ddc, s) / (h * h)
-    D = x1 - x0
-    if not abs(x_max - poly((x0, d0, 3 * D - 2 * d0 - d1, d0 + d1 - 2 * D), s)) <= 1e-10 * p.x_m:
-        return None
-    state = w[:, k] + s * (w[:, k + 1] - w[:, k])
-    state[:2] = x_max, 0.0
-    if st.load and st.opts.sensitivities:
-        # dE_load/dlam by its cubic Hermite interpolant (its rate 2 c_e v Sv at both ends)
-        e0, e1 = w[4, k], w[4, k + 1]
-        r0, r1 = (2 * (p.c_e + p.c_f) * w[1, j] * w[3, j] * h for j in (k, k + 1))
-        state[4] = (e0 + s * r0 + s * s * (3 * (e1 - e0) - 2 * r0 - r1)
-                    + s ** 3 * (2 * (e0 - e1) + r0 + r1))
-    return x_max, 0.0, a, state[3], state, t[k] + s * h, 0.0
 
 
 def _taylor_close(p, t, x, a, delta) -> bool:
