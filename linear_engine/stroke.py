@@ -18,7 +18,7 @@ No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
 load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
 from the closed-form kickback work and ``dE_v/dlam = int 2 (c_e + c_f) v Sv
-dt`` (a fifth state, integrated only when ``c_e + c_f > 0``; ``E_v`` the
+dt`` (a quadrature, integrated only when ``c_e + c_f > 0``; ``E_v`` the
 work of the velocity-proportional forces, of which the load's share
 ``c_e / (c_e + c_f)`` is ``energy_out``).
 
@@ -139,11 +139,10 @@ class SimResult:
 
 # -- the integrator --------------------------------------------------------
 # Scaled state y = [x/x_m, v*T/x_m, Sx/x_m, Sv*T/x_m] over tau in [0, 1]:
-# every component is O(1) and the horizon T is a parameter. With a load and
-# sensitivities a fifth state accumulates dE_load/dlam = int 2 c_e v Sv dt, J
-# (as a state it measured faster than as a CVODES quadrature, which cost a
-# third of the call). Everything else the turn needs follows from the energy
-# balance in closed form (see _finish): no quadratures.
+# every component is O(1) and the horizon T is a parameter. With a load (or
+# viscous friction) and sensitivities one quadrature accumulates dE_v/dlam =
+# int 2 (c_e + c_f) v Sv dt, J; everything else the turn needs follows from
+# the energy balance in closed form (see _balance).
 
 def _ode(opts: SimOptions, load: bool):
     """``(y, par, dy/dtau, quad)`` of one scaled stroke, ``par = [lam, T, EngineParams
@@ -674,7 +673,7 @@ def _balance(st: "_Stroke", x_max, x, v, sv, wd, delta) -> tuple[float, float]:
     the work of the velocity-proportional forces) gives the load's energy,
     ``c_e / (c_e + c_f) E_v``, and differentiated in lam
         dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_v/dlam) / F(x_max)
-    with ``dE_v/dlam = int 2 (c_e + c_f) v Sv dt`` from the fifth state. ``Sx(t_turn)``
+    with ``dE_v/dlam = int 2 (c_e + c_f) v Sv dt`` from the quadrature. ``Sx(t_turn)``
     is the same number in exact arithmetic, but near the head Sx falls from
     O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of its value (n = 1.05;
     x0 near -x_m); this quotient kept 1e-8.
