@@ -68,17 +68,18 @@ def chunks(indices: Sequence[int], n_chunks: int) -> list[list[int]]:
     return [list(indices[i:i + size]) for i in range(0, len(indices), size)]
 
 
-def known_for(job: Job, chunk: Sequence[int], lam_known: Mapping[int, float]) -> dict:
-    """The known ``lam`` of the neighbours outside ``chunk`` that its points may start from."""
+def known_for(job: Job, chunk: Sequence[int], known: Mapping[int, tuple]) -> dict:
+    """The known warm values (``lam``, ...) of the neighbours outside ``chunk`` that its
+    points may start from."""
     inside = set(chunk)
-    return {j: lam_known[j] for i in chunk for pair in job.grid.neighbours(i) for j in pair
-            if j is not None and j not in inside and j in lam_known}
+    return {j: known[j] for i in chunk for pair in job.grid.neighbours(i) for j in pair
+            if j is not None and j not in inside and j in known}
 
 
-def run_serial(job: Job, todo: list[int], lam_known, receive: Receive, make_bar) -> int:
+def run_serial(job: Job, todo: list[int], known, receive: Receive, make_bar) -> int:
     """Every point in this process, in order."""
     make_bar()
-    solve_chunk(job, todo, lam_known, emit=receive)
+    solve_chunk(job, todo, known, emit=receive)
     return 1
 
 
@@ -103,7 +104,7 @@ def _worker_init(q, parent_pid: int) -> None:
     q.put(("pid", os.getpid()))
 
 
-def _pool_chunk(job: Job, indices: Sequence[int], known: Mapping[int, float]) -> int:
+def _pool_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple]) -> int:
     solve_chunk(job, indices, known, emit=lambda row: _QUEUE.put(("row", row)))
     return len(indices)
 
@@ -116,7 +117,7 @@ def mp_context():
     return mp.get_context("spawn")
 
 
-def run_local(job: Job, todo: list[int], lam_known, workers: int, receive: Receive,
+def run_local(job: Job, todo: list[int], known, workers: int, receive: Receive,
               make_bar) -> int:
     """``workers`` local processes; returns ``workers``."""
     import signal
@@ -129,7 +130,7 @@ def run_local(job: Job, todo: list[int], lam_known, workers: int, receive: Recei
                              initargs=(q, os.getpid()))
     ok = False
     try:
-        futures = [ex.submit(_pool_chunk, job, c, known_for(job, c, lam_known))
+        futures = [ex.submit(_pool_chunk, job, c, known_for(job, c, known))
                    for c in chunks(todo, workers * CHUNKS_PER_WORKER)]
         make_bar()                 # after the fork: the bar's thread is not copied
         received, expected = 0, len(todo)
@@ -211,7 +212,7 @@ def close_client(client) -> None:
         pass
 
 
-def run_dask(job: Job, todo: list[int], lam_known, client, receive: Receive, make_bar) -> int:
+def run_dask(job: Job, todo: list[int], known, client, receive: Receive, make_bar) -> int:
     """The chunks on the cluster of ``client``; returns the cluster's threads."""
     from distributed import as_completed
 
@@ -220,7 +221,7 @@ def run_dask(job: Job, todo: list[int], lam_known, client, receive: Receive, mak
         threads = _on_cluster(lambda: max(1, sum(client.nthreads().values())))
         n_chunks = max(threads * CHUNKS_PER_WORKER, math.ceil(len(todo) / DASK_CHUNK))
         futures = _on_cluster(lambda: [
-            client.submit(solve_chunk, job, c, known_for(job, c, lam_known), pure=False)
+            client.submit(solve_chunk, job, c, known_for(job, c, known), pure=False)
             for c in chunks(todo, n_chunks)])
         make_bar()
         done = _on_cluster(lambda: as_completed(futures, loop=client.loop))

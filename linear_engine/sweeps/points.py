@@ -1,12 +1,15 @@
 """The work of a sweep: one point's solve, warm-started, and a chunk of points in order.
 
-This is what runs in the workers (it is pickled to them). A point is
-``solve(p.replace(**point), method, ...)`` started from a neighbour: the
-point one step back along the last key (else along the one before, ...), when
-it converged earlier in the same chunk or is already in the CSV on a resume,
-its ``lam`` extrapolated linearly through the point two steps back when that
-one is known too; otherwise from ``lam0``. Every start is clipped into the
-point's ``[lam_min, lam_max]``.
+This is what runs in the workers (it is pickled to them). A point is solved
+by its problem kind (:mod:`~linear_engine.sweeps.problems`: ``solve`` of the
+stroke, or ``solve_cycle`` of the cycle) on ``p.replace(**point)``, started
+from a neighbour: the point one step back along the last key (else along the
+one before, ...), when it converged earlier in the same chunk or is already
+in the CSV on a resume, its warm values (``lam``; for the cycle also the free
+key's value) extrapolated linearly through the point two steps back when that
+one is known too; otherwise from the sweep's start. A start of ``lam`` is
+clipped into the point's ``[lam_min, lam_max]``; an extrapolated free value
+that is not > 0 falls back to the neighbour's own.
 
 A point that fails -- not converged, an ``IntegrationError``, a
 ``ParameterError`` from an invalid combination such as ``x_m <= x_s`` -- is a
@@ -23,6 +26,7 @@ from ..limits import IntegrationError
 from ..params import EngineParams, ParameterError
 from ..results import Cause
 from .grid import Grid
+from .problems import StrokeSweep, warm_values
 from .store import one_line
 
 __all__ = ["Job", "solve_point", "solve_chunk", "warm_start", "INVALID_POINT", "EXCEPTION"]
@@ -40,52 +44,41 @@ class Job:
     p: EngineParams
     grid: Grid
     method: str
-    lam0: float                 # the start of a point without a solved neighbour
+    start: tuple                # the warm values of a point without a solved neighbour
     tol: float
     options: tuple              # ((key, value), ...) of the method
     sim_options: Any
     sweep_id: str
+    problem: Any = StrokeSweep()    # a kind of sweeps.problems
 
 
-def warm_start(index: int, grid: Grid, lams: Mapping[int, float], lam0: float) -> float:
-    """The start of point ``index``: the first neighbour with a converged ``lam``, extrapolated
-    linearly through the point two steps back where that one is known too; else ``lam0``."""
+def _extrapolate(one: tuple, two: tuple) -> tuple:
+    """``2 one - two``, keeping ``one``'s value where that would not be > 0 (a free key)."""
+    out = [2.0 * a - b for a, b in zip(one, two)]
+    return tuple(e if i == 0 or e > 0 else a for i, (e, a) in enumerate(zip(out, one)))
+
+
+def warm_start(index: int, grid: Grid, known: Mapping[int, tuple], start: tuple) -> tuple:
+    """The start of point ``index``: the first neighbour with converged warm values,
+    extrapolated linearly through the point two steps back where that one is known too;
+    else ``start``."""
     for one, two in grid.neighbours(index):
-        if one in lams:
-            if two is not None and two in lams:
-                return 2.0 * lams[one] - lams[two]
-            return lams[one]
-    return lam0
+        if one in known:
+            if two is not None and two in known:
+                return _extrapolate(known[one], known[two])
+            return tuple(known[one])
+    return tuple(start)
 
 
-def _cause(result) -> str:
-    c = getattr(result, "cause", None)
-    if c is None:               # a SolveResult without a cause field
-        return Cause.CONVERGED.value if result.converged else ""
-    return str(getattr(c, "value", c))
-
-
-def solve_point(job: Job, index: int, lam_start: float) -> dict:
-    """The row of point ``index`` solved from ``lam_start`` (clipped into its bounds)."""
-    from ..solvers import solve
-
+def solve_point(job: Job, index: int, start: tuple) -> dict:
+    """The row of point ``index`` solved from ``start`` (its warm values)."""
     t0 = time.perf_counter()
     values = job.grid.point(index)
-    nan = math.nan
     row: dict[str, Any] = {"index": index, **values}
-    res = dict(lam=nan, x_max=nan, residual=nan, converged=False, iterations=0, n_sim=0,
-               energy_out=nan, power=nan, t_turn=nan, frequency=nan, lam0=lam_start)
+    res = job.problem.empty(start)
     try:
         q = job.p.replace(**values)
-        lam_start = min(max(lam_start, q.lam_min), q.lam_max)
-        res["lam0"] = lam_start
-        r = solve(q, job.method, lam0=lam_start, tol=job.tol, sim_options=job.sim_options,
-                  **dict(job.options))
-        res.update(lam=r.lam, x_max=r.x_max, residual=r.residual, converged=bool(r.converged),
-                   iterations=int(r.iterations), n_sim=int(r.n_sim), energy_out=r.energy_out,
-                   power=r.power if math.isfinite(r.t_turn) else nan, t_turn=r.t_turn,
-                   frequency=r.frequency)
-        cause, message = _cause(r), r.message
+        cause, message = job.problem.solve(job, q, start, res)
     except ParameterError as exc:   # a failed point is a row, never the end of the sweep
         cause, message = INVALID_POINT, f"{type(exc).__name__}: {exc}"
     except IntegrationError as exc:
@@ -100,19 +93,19 @@ def solve_point(job: Job, index: int, lam_start: float) -> dict:
     return row
 
 
-def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, float],
+def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
                 emit: Callable[[dict], None] | None = None) -> list[dict]:
     """Solve ``indices`` in order, each warm-started from a solved neighbour.
 
-    ``known`` holds converged ``lam`` of points solved elsewhere (e.g. rows
-    already in the CSV). ``emit(row)`` is called as each point finishes.
+    ``known`` holds the warm values of converged points solved elsewhere
+    (e.g. rows already in the CSV). ``emit(row)`` is called as each point finishes.
     """
-    lams = dict(known)
+    known = dict(known)
     rows = []
     for index in indices:
-        row = solve_point(job, index, warm_start(index, job.grid, lams, job.lam0))
+        row = solve_point(job, index, warm_start(index, job.grid, known, job.start))
         if row["converged"]:
-            lams[index] = row["lam"]
+            known[index] = warm_values(job.problem, row)
         if emit is not None:
             emit(row)
         rows.append(row)

@@ -13,20 +13,20 @@ from ..params import EngineParams, ParameterError, check_int
 from . import backends
 from .grid import Grid
 from .points import Job
+from .problems import DEFAULT_START, problem_of, warm_values
 from .store import CsvStore, check_out
 from .table import SweepTable
 
 __all__ = ["sweep", "DEFAULT_START"]
 
-#: The start of a point without a solved neighbour when no ``lam0`` is given (clipped
-#: into the point's ``[lam_min, lam_max]``).
-DEFAULT_START = 1.0
 
 
 def _fingerprint(p: EngineParams, grid: Grid, method: str, tol: float,
-                 options: Mapping[str, Any], sim_options) -> str:
+                 options: Mapping[str, Any], sim_options, problem=None) -> str:
     """What defines the answers: the unswept parameters, the grid, the method, ``tol``, the
-    method's options and the integrator options (not the start, the workers or the backend)."""
+    method's options, the integrator options and the problem (a cycle's free key and
+    targets; nothing for the stroke, so a stroke sweep keeps its fingerprint) -- not the
+    start, the workers or the backend."""
     from ..stroke import SimOptions
     keys = grid.keys
     doc = {"params": {k: repr(v) for k, v in p.to_dict().items() if k not in keys},
@@ -34,6 +34,8 @@ def _fingerprint(p: EngineParams, grid: Grid, method: str, tol: float,
            "method": method, "tol": repr(float(tol)),
            "options": [[k, repr(options[k])] for k in sorted(options)],
            "sim_options": repr(sim_options or SimOptions())}
+    if problem is not None:
+        doc.update(problem.definition())
     return hashlib.sha256(json.dumps(doc).encode()).hexdigest()[:16]
 
 
@@ -48,21 +50,12 @@ def _progress_bar(total: int, initial: int, enabled: bool):
                 disable=not on, dynamic_ncols=True, smoothing=0.1)
 
 
-def _check(p, grid, method, workers, out, resume, backend, scheduler, solve_options):
+def _check(p, grid, method, workers, out, resume, backend, scheduler, kind, solve_options):
     """Every argument checked, nothing created: ``(Job, workers)``."""
-    from ..solvers import DEFAULT_TOL, check_inputs
-    from ..stroke import SimOptions
-
     if not isinstance(p, EngineParams):
         raise ParameterError("p", p, "must be an EngineParams")
     g = Grid.of(grid)
-    lam0 = solve_options.pop("lam0", None)
-    tol = solve_options.pop("tol", DEFAULT_TOL)
-    sim_options = solve_options.pop("sim_options", None)
-    if sim_options is not None and not isinstance(sim_options, SimOptions):
-        raise ParameterError("sim_options", sim_options, "must be a SimOptions or None")
-    start = min(max(DEFAULT_START, p.lam_min), p.lam_max) if lam0 is None else lam0
-    check_inputs(p, method, start, tol, solve_options)
+    start, tol, solve_options, sim_options = kind.check(p, g.keys, method, solve_options)
     if backend not in ("local", "dask"):
         raise ParameterError("backend", backend, "must be 'local' or 'dask'")
     if backend == "local":
@@ -82,17 +75,21 @@ def _check(p, grid, method, workers, out, resume, backend, scheduler, solve_opti
         raise ParameterError("resume", True, "needs out (the CSV to resume)")
     if out is not None:
         check_out(Path(out), resume)
-    sid = _fingerprint(p, g, method, tol, solve_options, sim_options)
-    job = Job(p, g, method, float(DEFAULT_START if lam0 is None else lam0), float(tol),
-              tuple(solve_options.items()), sim_options, sid)
+    sid = _fingerprint(p, g, method, tol, solve_options, sim_options,
+                       kind if kind.name != "stroke" else None)
+    job = Job(p, g, method, start, float(tol), tuple(solve_options.items()), sim_options, sid,
+              kind)
     return job, workers
 
 
 def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "newton",
           workers: int | None = None, out: str | os.PathLike | None = None,
           resume: bool = False, progress: bool = False, backend: str = "local",
-          scheduler: Any = None, **solve_options) -> SweepTable:
-    """``lam*`` (and x_max, energy_out, power, t_turn, frequency) at every point of ``grid``.
+          scheduler: Any = None, problem: str = "stroke", free: str | None = None,
+          x_l: float | None = None, x_r: float | None = None, **solve_options) -> SweepTable:
+    """``lam*`` (and x_max, energy_out, power, t_turn, frequency) at every point of ``grid``,
+    or with ``problem="cycle"`` the periodic cycle's design (``lam``, the free key, the
+    frequency, power, efficiency, ``mu``, ...).
 
     Every argument is checked before anything is created: a rejected sweep
     leaves nothing on disk.
@@ -105,7 +102,8 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
         Parameter keys to values; the points are the full Cartesian product
         (last key fastest). See :func:`~linear_engine.sweeps.parse_grid` for the text form.
     method : str
-        One of ``METHODS`` (default ``"newton"``).
+        One of ``METHODS`` (default ``"newton"``); for the cycle one of
+        ``CYCLE_METHODS``.
     workers : int, optional
         Local processes (default: every local core; 1 runs in this process).
         ``backend="local"`` only.
@@ -119,11 +117,23 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     backend : {"local", "dask"}
     scheduler : str or distributed.Client
         The dask scheduler's address (or a connected client); ``backend="dask"`` only.
+    problem : {"stroke", "cycle"}
+        The stroke from rest (``le.solve``) or the periodic cycle's design
+        problem (``le.solve_cycle``) at each point.
+    free : str, optional
+        The cycle's second unknown (default ``"c_e"``); not a swept key.
+        ``problem="cycle"`` only.
+    x_l, x_r : float, optional
+        The cycle's target turning points, m (default ``-x_s``, ``+x_s`` of each
+        point). ``problem="cycle"`` only.
     **solve_options
         ``lam0`` (the start of a point without a solved neighbour; default
-        1.0, clipped into each point's bounds), ``tol`` (default
-        ``DEFAULT_TOL``, m), ``sim_options`` and the method's options
-        (``options_of(method)``).
+        1.0 for the stroke, clipped into each point's bounds; for the cycle
+        ``solve_cycle``'s own estimate), ``start`` (cycle: the free key's
+        start, default ``solve_cycle``'s), ``tol`` (default ``DEFAULT_TOL``,
+        or ``DEFAULT_CYCLE_TOL`` for the cycle, m), ``sim_options`` and the
+        method's options (``options_of(method)``; cycle: ``max_iter``). The
+        cycle's points start from a solved neighbour's ``lam`` and free value.
 
     Returns
     -------
@@ -133,7 +143,9 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     Raises
     ------
     ParameterError
-        On a bad grid, method, option, ``lam0``/``tol``, ``workers``,
+        On a bad grid, problem, free key (not a key, swept, excluded by the
+        cycle's invariant, given with the stroke), target, method, option,
+        ``lam0``/``start``/``tol``, ``workers``,
         backend or scheduler; an ``out`` that is a folder, not writable,
         existing without ``resume``, locked by another sweep, or of another
         sweep on ``resume``.
@@ -144,12 +156,14 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
         Passed on after the workers are stopped; the CSV keeps every finished row.
     """
     t_start = time.perf_counter()
-    job, workers = _check(p, grid, method, workers, out, resume, backend, scheduler,
+    kind = problem_of(problem, free, x_l, x_r)
+    job, workers = _check(p, grid, method, workers, out, resume, backend, scheduler, kind,
                           dict(solve_options))
     n_points = job.grid.n_points
     client, own_client = backends.dask_client(scheduler) if backend == "dask" else (None, False)
     try:
-        store = CsvStore(Path(out), job.grid, job.sweep_id, resume) if out is not None else None
+        store = CsvStore(Path(out), job.grid, job.sweep_id, resume, kind) \
+            if out is not None else None
     except BaseException:
         if own_client:
             backends.close_client(client)
@@ -157,7 +171,7 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     try:
         done = dict(store.done) if store is not None else {}
         todo = [i for i in range(n_points) if i not in done]
-        lam_known = {i: r["lam"] for i, r in done.items() if r["converged"]}
+        known = {i: warm_values(kind, r) for i, r in done.items() if r["converged"]}
         results: dict[int, dict] = dict(done)
         n_failed = sum(not r["converged"] for r in done.values())
         bar = None
@@ -183,11 +197,11 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
             if not todo:
                 used = 0
             elif backend == "dask":
-                used = backends.run_dask(job, todo, lam_known, client, receive, make_bar)
+                used = backends.run_dask(job, todo, known, client, receive, make_bar)
             elif workers == 1 or len(todo) == 1:
-                used = backends.run_serial(job, todo, lam_known, receive, make_bar)
+                used = backends.run_serial(job, todo, known, receive, make_bar)
             else:
-                used = backends.run_local(job, todo, lam_known, min(workers, len(todo)),
+                used = backends.run_local(job, todo, known, min(workers, len(todo)),
                                           receive, make_bar)
         finally:
             if bar is not None:
@@ -200,4 +214,5 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     return SweepTable(rows=tuple(results[i] for i in sorted(results)), grid=job.grid.as_dict(),
                       out=Path(out) if out is not None else None, n_resumed=len(done),
                       n_computed=len(todo), elapsed_s=time.perf_counter() - t_start,
-                      workers=used, backend=backend, sweep_id=job.sweep_id)
+                      workers=used, backend=backend, sweep_id=job.sweep_id,
+                      problem=kind.name, free=kind.free)

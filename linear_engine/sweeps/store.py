@@ -2,8 +2,10 @@
 
 One header line, then one line per point, appended, flushed and fsync'd as
 each point's row reaches the writing process, in the order the points finish
-(sort by ``index``). Columns: ``index``, the swept keys, then
-:data:`RESULT_COLUMNS`. Each row is one physical line (messages are made one
+(sort by ``index``). Columns: ``index``, the swept keys, then the problem's
+result columns (:mod:`~linear_engine.sweeps.problems`: :data:`RESULT_COLUMNS`
+for the stroke; for the cycle ``lam``, the free key, ``x_l``, ``x_r``, the
+frequency, power, efficiency, ``mu``, ...). Each row is one physical line (messages are made one
 line), so a kill can only tear the last line.
 
 The writer (:class:`CsvStore`) holds an exclusive ``flock`` on the file for
@@ -39,27 +41,28 @@ from typing import Any, Mapping, Sequence
 from ..io import check_folder
 from ..params import ParameterError
 from .grid import Grid
+from .problems import STROKE_COLUMNS, StrokeSweep, problem_of_header
 
 __all__ = ["RESULT_COLUMNS", "columns", "one_line", "read_sweep", "check_out",
            "CsvStore"]
 
-#: The columns after ``index`` and the swept keys, in CSV order.
-RESULT_COLUMNS = ("lam", "x_max", "residual", "converged", "iterations", "n_sim", "energy_out",
-                  "power", "t_turn", "frequency", "lam0", "time_s", "cause", "message",
-                  "sweep_id")
+#: The stroke's columns after ``index`` and the swept keys, in CSV order.
+RESULT_COLUMNS = STROKE_COLUMNS
 #: The columns of a CSV written before ``cause`` existed (linear_engine 0.1).
 _PRE_CAUSE_COLUMNS = tuple(c for c in RESULT_COLUMNS if c != "cause")
 INT_COLUMNS = ("index", "iterations", "n_sim")
 TEXT_COLUMNS = ("cause", "message", "sweep_id")
+BOOL_COLUMNS = ("converged", "stable")
 #: A sweep_id: 16 hex digits (see ``runner._fingerprint``).
 _SWEEP_ID = re.compile(r"[0-9a-f]{16}")
 #: Attempts, 0.1 s apart, to take the lock of an existing file before refusing it.
 _LOCK_TRIES = 20
 
 
-def columns(keys: Sequence[str]) -> tuple[str, ...]:
-    """The CSV header of a sweep over ``keys``."""
-    return ("index", *keys, *RESULT_COLUMNS)
+def columns(keys: Sequence[str], problem=None) -> tuple[str, ...]:
+    """The CSV header of a sweep over ``keys`` of ``problem`` (a kind of
+    :mod:`~linear_engine.sweeps.problems`; default the stroke)."""
+    return ("index", *keys, *(problem or StrokeSweep()).result_columns)
 
 
 def one_line(text: Any) -> str:
@@ -91,7 +94,7 @@ def parse_row(header: Sequence[str], fields: Sequence[str]) -> dict:
     for name, text in zip(header, fields):
         if name in INT_COLUMNS:
             row[name] = int(text)
-        elif name == "converged":
+        elif name in BOOL_COLUMNS:
             if text not in ("true", "false"):
                 raise ValueError(f"converged = {text!r}")
             row[name] = text == "true"
@@ -153,12 +156,15 @@ def _parse(data: bytes, header_of=None) -> _Parsed | None:
     return _Parsed(header, rows, keep)
 
 
-def _keys_of(header: Sequence[str]) -> tuple[tuple[str, ...], bool] | None:
-    """``(swept keys, has the cause column)`` of a sweep CSV's header, or None."""
-    for result, has_cause in ((RESULT_COLUMNS, True), (_PRE_CAUSE_COLUMNS, False)):
-        keys = tuple(header[1: len(header) - len(result)])
-        if len(header) > len(result) + 1 and tuple(header) == ("index", *keys, *result):
-            return keys, has_cause
+def _keys_of(header: Sequence[str]):
+    """``(swept keys, has the cause column, problem kind)`` of a sweep CSV's header, or None."""
+    found = problem_of_header(header)
+    if found is not None:
+        return found[0], True, found[1]
+    keys = tuple(header[1: len(header) - len(_PRE_CAUSE_COLUMNS)])
+    if len(header) > len(_PRE_CAUSE_COLUMNS) + 1 and \
+            tuple(header) == ("index", *keys, *_PRE_CAUSE_COLUMNS):
+        return keys, False, StrokeSweep()
     return None
 
 
@@ -189,7 +195,7 @@ def read_sweep(path: str | os.PathLike):
         found = _keys_of(header)
         if found is None:
             raise _Malformed(1)
-        layout["keys"], layout["cause"] = found
+        layout["keys"], layout["cause"], layout["problem"] = found
         return header
     try:
         parsed = _parse(data, header_of)
@@ -198,7 +204,8 @@ def read_sweep(path: str | os.PathLike):
                              "(its header or a row does not parse)") from None
     if parsed is None:
         raise ParameterError("file", str(path), "has no header line (not a sweep CSV)")
-    keys, names = layout["keys"], columns(layout["keys"])
+    keys, kind = layout["keys"], layout["problem"]
+    names = columns(keys, kind)
     rows = []
     for _, row in sorted(parsed.rows, key=lambda nr: nr[1]["index"]):
         if not layout["cause"]:
@@ -206,7 +213,8 @@ def read_sweep(path: str | os.PathLike):
         rows.append({c: row[c] for c in names})
     grid = {k: tuple(dict.fromkeys(r[k] for r in rows)) for k in keys}
     return SweepTable(rows=tuple(rows), grid=grid, out=Path(path),
-                      sweep_id=rows[0]["sweep_id"] if rows else "")
+                      sweep_id=rows[0]["sweep_id"] if rows else "", problem=kind.name,
+                      free=kind.free)
 
 
 # -- where the CSV goes --------------------------------------------------------------------------
@@ -358,6 +366,9 @@ class CsvStore:
         The fingerprint every row of this sweep carries.
     resume : bool
         Keep the finished rows of an existing file (:attr:`done`).
+    problem : optional
+        The problem kind (:mod:`~linear_engine.sweeps.problems`), whose result
+        columns the CSV has; default the stroke.
 
     Raises
     ------
@@ -366,9 +377,9 @@ class CsvStore:
         another sweep; ``resume``: a file of another sweep, or malformed.
     """
 
-    def __init__(self, path: Path, grid: Grid, sweep_id: str, resume: bool):
+    def __init__(self, path: Path, grid: Grid, sweep_id: str, resume: bool, problem=None):
         self.path, self.grid, self.sweep_id = Path(path), grid, sweep_id
-        self.header = columns(grid.keys)
+        self.header = columns(grid.keys, problem)
         self.done: dict[int, dict] = {}
         check_out(self.path, resume)
         made = _make_folders(self.path.parent)
@@ -439,7 +450,7 @@ class CsvStore:
                                  "(linear_engine 0.1): it cannot be resumed")
                 raise refuse(f"its header does not match this sweep (it has columns "
                              f"{', '.join(header[:6])}, ...; this sweep writes "
-                             f"{', '.join(self.header[:6])}, ...: another grid)")
+                             f"{', '.join(self.header[:6])}, ...: another grid or problem)")
             return header
         try:
             parsed = _parse(data, header_of)

@@ -8,7 +8,7 @@ from typing import Any, Iterator, Mapping, Sequence
 
 import numpy as np
 
-from .store import INT_COLUMNS, TEXT_COLUMNS
+from .store import BOOL_COLUMNS, INT_COLUMNS, TEXT_COLUMNS
 
 __all__ = ["SweepTable", "to_array"]
 
@@ -18,8 +18,9 @@ class SweepTable:
     """The rows of a sweep, sorted by ``index``, and how it ran.
 
     A sequence of row dicts: ``len(t)``, ``t[i]``, ``for row in t``. Each row
-    holds ``index``, the swept keys and the columns of
-    :data:`~linear_engine.sweeps.store.RESULT_COLUMNS`.
+    holds ``index``, the swept keys and the problem's result columns
+    (:data:`~linear_engine.sweeps.store.RESULT_COLUMNS` for the stroke,
+    :func:`~linear_engine.sweeps.problems.cycle_columns` for the cycle).
 
     Attributes
     ----------
@@ -38,6 +39,10 @@ class SweepTable:
         ``"local"`` or ``"dask"`` (``""`` for a table read from a file).
     sweep_id : str
         The fingerprint of the sweep's definition (see :func:`~linear_engine.sweeps.sweep`).
+    problem : str
+        ``"stroke"`` or ``"cycle"``.
+    free : str or None
+        The cycle's free key (its column holds the value found); None for the stroke.
     """
 
     rows: tuple
@@ -49,6 +54,8 @@ class SweepTable:
     workers: int = 0
     backend: str = ""
     sweep_id: str = ""
+    problem: str = "stroke"
+    free: str | None = None
 
     def __len__(self) -> int:
         return len(self.rows)
@@ -102,7 +109,7 @@ def to_array(rows: Sequence[Mapping[str, Any]]) -> np.ndarray:
     for name in names:
         if name in INT_COLUMNS:
             dtype.append((name, "i8"))
-        elif name == "converged":
+        elif name in BOOL_COLUMNS:
             dtype.append((name, "?"))
         elif name in TEXT_COLUMNS:
             dtype.append((name, f"U{max(1, max(len(r[name]) for r in rows))}"))
