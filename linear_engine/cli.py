@@ -107,15 +107,32 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
                         description="Solve for lam at every point of a grid of parameter values "
                                     "(the full product of the --grid items, the last fastest), "
-                                    "in parallel, into a CSV written row by row (resumable).")
+                                    "in parallel, into a CSV written row by row (resumable). "
+                                    "With --problem cycle: the periodic cycle's design (lam and "
+                                    "the --free key) at every point.")
     sp.add_argument("--grid", dest="grid", action="append", default=[], required=True,
                     metavar="KEY=START:STOP:NUM",
                     help="a swept parameter: NUM values from START to STOP (linspace), or "
                          "KEY=V1,V2,... (repeatable, one per key)")
+    sp.add_argument("--problem", default="stroke", metavar="P",
+                    help="stroke (lam* of the stroke from rest, default) or cycle (the periodic "
+                         "cycle's design: lam and the --free key with turning points "
+                         "--x-l/--x-r)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the cycle's second unknown (default c_e; --problem cycle)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s of each point)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s of each point)")
+    sp.add_argument("--start", default=None, metavar="V",
+                    help="the cycle's start of the free key at a point without a solved "
+                         "neighbour (default: estimated from the energy invariant)")
     sp.add_argument("--method", default="newton", metavar="M",
-                    help="one of " + ", ".join(_methods()) + " (default newton)")
-    solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
-                    "start from a neighbour's lam)")
+                    help="one of " + ", ".join(_methods()) + " (default newton); cycle: one "
+                         "of newton, ipopt, shooting, scipy")
+    solver_args(sp, "start of a point without a solved neighbour (default 1.0; cycle: "
+                    "estimated; the others start from a neighbour's lam)")
+    sp.set_defaults(lam0=None)
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable)")
     sp.add_argument("--out", required=True, metavar="FILE.csv",
@@ -426,6 +443,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 _SWEEP_KEYS = {"out": "--out", "resume": "--resume", "workers": "--workers",
                "scheduler": "--scheduler", "backend": "--backend"}
+#: Errors on these keys are reported under their flag, with the value as given.
+_SWEEP_FLAGS = {"problem": "--problem", "free": "--free", "x_l": "--x-l", "x_r": "--x-r",
+                "start": "--start"}
 
 
 def _parse_workers(text: str | None) -> int | None:
@@ -449,8 +469,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     grid = parse_grid(args.grid)
-    lam0, tol = _solver_inputs(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    cycle = args.problem == "cycle"
+    if args.lam0 is None:
+        args.lam0 = "1.0" if not cycle else None
+    lam0 = num("lam0", args.lam0)
+    tol = num("tol", args.tol)
+    problem_args = dict(problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
+                        x_r=num("x_r", args.x_r))
+    starts = {k: v for k, v in (("lam0", lam0), ("start", num("start", args.start)))
+              if v is not None}
+    if tol is not None or not cycle:
+        starts["tol"] = DEFAULT_TOL if tol is None else tol
     options = _parse_options(args.options)
+    for key in options:
+        if key in ("lam0", "tol", "start", "sim_options", *problem_args):
+            raise ParameterError("--option", key, "is not a method option: use its own flag "
+                                 f"(--{key.replace('_', '-')})")
     workers = _parse_workers(args.workers)
     if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
         check_folder("--plot", args.plot)
@@ -461,9 +496,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
-                      lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
-                      sim_options=sim_options(args), **options)
+                      **problem_args, **starts, sim_options=sim_options(args), **options)
     except ParameterError as exc:
+        if exc.key in _SWEEP_FLAGS:
+            raise ParameterError(_SWEEP_FLAGS[exc.key], exc.value, exc.rule) from None
         if exc.key in _SWEEP_KEYS:
             raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
                                  else exc.value, exc.rule) from None
@@ -489,7 +525,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         plots, note = sweep_figures(table, p, writable_folder("--plot", args.plot), args.fmt)
     code = EXIT_OK if table.all_converged else EXIT_FAILED
     if args.json:
-        doc = {"out": str(out), "grid": table.grid, "method": args.method,
+        doc = {"out": str(out), "grid": table.grid, "problem": table.problem,
+               "free": table.free, "method": args.method,
                "n_points": len(table), "n_converged": table.n_converged,
                "n_failed": table.n_failed, "n_resumed": table.n_resumed,
                "n_computed": table.n_computed, "all_converged": table.all_converged,
@@ -511,7 +548,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
              + (f"; {table.n_resumed} kept from the CSV" if table.n_resumed else "")),
             ("out", str(out))]
     conv = [r for r in table if r["converged"]]
-    if conv:
+    if conv and cycle:
+        rows.extend(_cycle_sweep_rows(table, conv))
+    elif conv:
         lams = [r["lam"] for r in conv]
         rows.append(("lam", f"{min(lams):.6g} .. {max(lams):.6g}"))
         if p.c_e > 0 or any(k == "c_e" for k in table.grid):
@@ -528,6 +567,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                       f": {r['message']}"))
     print_summary(rows)
     return code
+
+
+def _cycle_sweep_rows(table, conv: Sequence[dict]) -> list[tuple[str, str]]:
+    """The summary's ranges over the converged points of a cycle sweep."""
+    from .plotting.sweep_maps import PARAM_UNITS
+
+    def span(key, unit=""):
+        vals = [r[key] for r in conv if math.isfinite(r[key])]
+        return (f"{min(vals):.6g} .. {max(vals):.6g}" + (f" {unit}" if unit else "")) \
+            if vals else "-"
+    free = table.free
+    unstable = sum(not r["stable"] for r in conv)
+    return [("lam", span("lam")), (free, span(free, PARAM_UNITS.get(free, ""))),
+            ("frequency", span("frequency", "Hz")), ("power", span("power", "W")),
+            ("efficiency", span("efficiency")),
+            ("mu", span("mu") + (f" ({unstable} unstable, |mu| >= 1)" if unstable
+                                 else " (all stable)"))]
 
 
 # -- cycle ------------------------------------------------------------------------

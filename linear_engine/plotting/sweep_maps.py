@@ -1,4 +1,5 @@
-"""Maps of a sweep: lam* (and the power) over the first two swept parameters, from its rows."""
+"""Maps of a sweep over the first two swept parameters, from its rows: lam* (and the power)
+of the stroke, or the periodic cycle's frequency, power, efficiency, lam, free key and mu."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -19,6 +20,32 @@ _QUANTITIES = {"lam": (r"$\lambda^*$", r"bore scale $\lambda^*$ with $x_{max} = 
                "power": ("mean power", "mean electrical power over the stroke", "W"),
                "energy_out": ("energy per stroke", "electrical energy per stroke", "J"),
                "frequency": ("frequency", r"estimated frequency $1/(2 t_{turn})$", "Hz")}
+#: The periodic cycle's quantities (the free key's entry is made from PARAM_UNITS).
+_CYCLE_QUANTITIES = {
+    "frequency": ("frequency", r"cycle frequency $1/(t_{power} + t_{return})$", "Hz"),
+    "power": ("mean power", "mean electrical power of the periodic cycle", "W"),
+    "efficiency": ("efficiency", r"efficiency $E_e / q_{in}$ of the periodic cycle", "–"),
+    "lam": (r"$\lambda$", r"bore scale $\lambda$ of the periodic cycle", "–"),
+    "mu": (r"$\mu$", r"stability multiplier $\mu = dx_L'/dx_L$ (stable: $|\mu| < 1$)", "–"),
+    "energy_out": ("energy per cycle", "electrical energy per cycle", "J")}
+#: The maps ``sweep_figures`` draws of a cycle sweep (``"free"``: the free key), in order.
+CYCLE_MAPS = ("frequency", "power", "efficiency", "lam", "free", "mu")
+
+
+def _quantity(quantity: str, problem: str, free: str | None) -> tuple[str, str, str]:
+    """``(short label, name, unit)`` of ``quantity`` of a ``problem`` sweep."""
+    if problem == "stroke":
+        table = _QUANTITIES
+    elif problem == "cycle":
+        table = dict(_CYCLE_QUANTITIES)
+        if free is not None:
+            table[free] = (free, f"{free} found with $\\lambda$ for the periodic cycle",
+                           PARAM_UNITS.get(free, "–"))
+    else:
+        raise ParameterError("problem", problem, "must be 'stroke' or 'cycle'")
+    if quantity not in table:
+        raise ParameterError("quantity", quantity, f"must be one of {', '.join(table)}")
+    return table[quantity]
 
 
 def sweep_slice(rows: Sequence[dict], grid: dict) -> dict:
@@ -97,7 +124,8 @@ def _param_label(key: str) -> str:
 
 @styled
 def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
-                     fmt: str | None = None, title: str | None = None) -> Path:
+                     fmt: str | None = None, title: str | None = None,
+                     problem: str = "stroke", free: str | None = None) -> Path:
     """A map of ``quantity`` over the first two swept parameters (a line over one).
 
     Filled contours with labelled contour lines over two swept keys; a line
@@ -111,17 +139,22 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
         The sweep's rows (``le.sweep`` or ``read_sweep``).
     grid : dict
         ``{key: values}`` of the sweep.
-    quantity : {"lam", "power", "energy_out", "frequency"}
+    quantity : str
+        Stroke: ``"lam"``, ``"power"``, ``"energy_out"`` or ``"frequency"``;
+        cycle: also ``"efficiency"``, ``"mu"`` and the free key. The map of
+        ``mu`` draws the stability boundary ``|mu| = 1`` where it crosses.
     path, fmt : str or Path, {"png", "pdf", "svg"} or None
         Output file and format, as :func:`linear_engine.io.figure_path`
         resolves them; the file written is returned.
     title : str, optional
         Replaces the default title (the quantity and the swept keys).
+    problem : {"stroke", "cycle"}
+        The sweep's problem (``SweepTable.problem``).
+    free : str, optional
+        The cycle's free key (``SweepTable.free``).
     """
-    if quantity not in _QUANTITIES:
-        raise ParameterError("quantity", quantity, f"must be one of {', '.join(_QUANTITIES)}")
+    short, name, unit = _quantity(quantity, problem, free)
     sl = sweep_slice(rows, grid)
-    short, name, unit = _QUANTITIES[quantity]
     z = _values(sl["rows"], quantity)
     bad = np.array([r is not None and not r["converged"] for r in sl["rows"].ravel()]
                    ).reshape(z.shape)
@@ -139,6 +172,12 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
             cf = ax.contourf(vx, vy, zz, levels=levels, cmap="viridis")
             cs = ax.contour(vx, vy, zz, levels=levels[::2], colors="k", linewidths=0.4)
             ax.clabel(cs, fontsize=6, fmt="%.4g", manual=_label_points(cs, vx, vy))
+            bounds = [b for b in (-1.0, 1.0) if finite.min() < b < finite.max()]
+            if quantity == "mu" and problem == "cycle" and bounds:
+                ax.contour(vx, vy, zz, levels=bounds, colors="k", linewidths=1.6,
+                           linestyles="--")
+                ax.plot([], [], color="k", lw=1.6, ls="--",
+                        label=r"$|\mu| = 1$ (stability limit)")
         else:                                                # nothing to contour
             cf = ax.pcolormesh(vx, vy, zz, cmap="viridis", shading="nearest")
         fig.colorbar(cf, ax=ax, label=label)
@@ -146,6 +185,7 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
             gx, gy = np.meshgrid(vx, vy, indexing="ij")
             ax.plot(gx[bad], gy[bad], ls="none", marker="x", color=COLORS[1], ms=4,
                     label=f"not converged ({int(bad.sum())} points; see the CSV's message)")
+        if ax.get_legend_handles_labels()[0]:
             fig.legend(loc="outside lower center")
         ax.set_xlabel(_param_label(kx))
         ax.set_ylabel(_param_label(ky))
@@ -173,10 +213,19 @@ def sweep_map_figure(rows: Sequence[dict], grid: dict, quantity: str, path,
     return save(fig, path, fmt)
 
 
+def _maps(table, p: EngineParams) -> tuple[str, ...]:
+    """The quantities ``sweep_figures`` maps for ``table``."""
+    if getattr(table, "problem", "stroke") == "cycle":
+        return tuple(table.free if q == "free" else q for q in CYCLE_MAPS)
+    loaded = p.c_e > 0 or any(v > 0 for v in table.grid.get("c_e", ()))
+    return ("lam", "power") if loaded else ("lam",)
+
+
 def sweep_figures(table, p: EngineParams, folder, fmt: str = "png"
                   ) -> tuple[list[Path], str | None]:
     """The figures of a sweep into ``folder``: ``sweep_lam.<fmt>``, and ``sweep_power.<fmt>``
-    when there is a generator load (``c_e > 0`` in ``p`` or in the grid).
+    when there is a generator load (``c_e > 0`` in ``p`` or in the grid); of a cycle sweep
+    ``sweep_<q>.<fmt>`` for ``q`` in frequency, power, efficiency, lam, the free key and mu.
 
     Parameters
     ----------
@@ -196,7 +245,7 @@ def sweep_figures(table, p: EngineParams, folder, fmt: str = "png"
     """
     rows, grid = list(table), table.grid
     folder = Path(folder)
-    loaded = p.c_e > 0 or any(v > 0 for v in grid.get("c_e", ()))
-    paths = [sweep_map_figure(rows, grid, q, folder / f"sweep_{q}", fmt)
-             for q in (("lam", "power") if loaded else ("lam",))]
+    problem, free = getattr(table, "problem", "stroke"), getattr(table, "free", None)
+    paths = [sweep_map_figure(rows, grid, q, folder / f"sweep_{q}", fmt, problem=problem,
+                              free=free) for q in _maps(table, p)]
     return paths, sweep_slice(rows, grid)["note"]

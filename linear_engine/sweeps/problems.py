@@ -72,6 +72,9 @@ class StrokeSweep:
         from ..solvers import DEFAULT_TOL, check_inputs
         from ..stroke import SimOptions
 
+        if "start" in solve_options:
+            raise ParameterError("start", solve_options["start"], "applies to problem 'cycle' "
+                                 "only (the stroke's start is lam0)")
         lam0 = solve_options.pop("lam0", None)
         tol = solve_options.pop("tol", DEFAULT_TOL)
         sim_options = solve_options.pop("sim_options", None)
