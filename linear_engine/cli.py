@@ -97,12 +97,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("compare", parents=[common], help="every method side by side",
                         description="Run every method from the same lam0 and tabulate them "
-                                    "with the closed-form reference.")
-    solver_args(sp, "start value of lam for every method (default 1.0)")
+                                    "with the closed-form reference. With --problem cycle: "
+                                    "every design method of the periodic cycle.")
+    solver_args(sp, "start value of lam for every method (default 1.0; cycle: estimated)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
-    sp.set_defaults(func=cmd_compare)
+    _problem_args(sp)
+    sp.set_defaults(func=cmd_compare, lam0=None)
 
     sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
                         description="Solve for lam at every point of a grid of parameter values "
@@ -114,19 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
                     metavar="KEY=START:STOP:NUM",
                     help="a swept parameter: NUM values from START to STOP (linspace), or "
                          "KEY=V1,V2,... (repeatable, one per key)")
-    sp.add_argument("--problem", default="stroke", metavar="P",
-                    help="stroke (lam* of the stroke from rest, default) or cycle (the periodic "
-                         "cycle's design: lam and the --free key with turning points "
-                         "--x-l/--x-r)")
-    sp.add_argument("--free", default=None, metavar="KEY",
-                    help="the cycle's second unknown (default c_e; --problem cycle)")
-    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
-                    help="the cycle's left turning point, m (default -x_s of each point)")
-    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
-                    help="the cycle's right turning point, m (default +x_s of each point)")
-    sp.add_argument("--start", default=None, metavar="V",
-                    help="the cycle's start of the free key at a point without a solved "
-                         "neighbour (default: estimated from the energy invariant)")
+    _problem_args(sp)
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton); cycle: one "
                          "of newton, ipopt, shooting, scipy")
@@ -166,6 +156,39 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=cmd_reproduce)
     _cycle_parser(sub, common)
     return parser
+
+
+def _problem_args(sp) -> None:
+    """``--problem`` and the cycle's ``--free``, ``--x-l``, ``--x-r``, ``--start``
+    (sweep and compare)."""
+    sp.add_argument("--problem", default="stroke", metavar="P",
+                    help="stroke (lam* of the stroke from rest, default) or cycle (the periodic "
+                         "cycle's design: lam and the --free key with turning points "
+                         "--x-l/--x-r)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the cycle's second unknown (default c_e; --problem cycle)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+    sp.add_argument("--start", default=None, metavar="V",
+                    help="the cycle's start of the free key (default: estimated from the "
+                         "energy invariant; a sweep's other points start from a neighbour)")
+
+
+def _check_problem(args) -> bool:
+    """Whether ``args`` ask for the cycle; the cycle's flags refused with the stroke."""
+    if args.problem not in ("stroke", "cycle"):
+        raise ParameterError("--problem", args.problem, "must be one of stroke, cycle")
+    if args.problem == "stroke":
+        for flag, value in (("--free", args.free), ("--x-l", args.x_l), ("--x-r", args.x_r),
+                            ("--start", args.start)):
+            if value is not None:
+                raise ParameterError(flag, value, "applies to --problem cycle only (the "
+                                     "stroke has one unknown, lam)")
+        if args.lam0 is None:
+            args.lam0 = "1.0"
+    return args.problem == "cycle"
 
 
 def format_arg(sp, help_text, default="png"):
@@ -374,6 +397,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .comparison import PAPER_LAM, compare
     from .solvers import DEFAULT_TOL
 
+    if _check_problem(args):
+        return _cmd_compare_cycle(args)
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
     plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
@@ -471,8 +496,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     grid = parse_grid(args.grid)
     num = lambda key, text: None if text is None else parse_float(key, text)
     cycle = args.problem == "cycle"
-    if args.lam0 is None:
-        args.lam0 = "1.0" if not cycle else None
+    if args.lam0 is None and not cycle:
+        args.lam0 = "1.0"
     lam0 = num("lam0", args.lam0)
     tol = num("tol", args.tol)
     problem_args = dict(problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
@@ -566,6 +591,69 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         rows.append(("first failure", f"index {r['index']} ({at}), {r['cause'] or 'cause unknown'}"
                                       f": {r['message']}"))
     print_summary(rows)
+    return code
+
+
+def _cmd_compare_cycle(args: argparse.Namespace) -> int:
+    """``linear-engine compare --problem cycle``: every cycle design method side by side."""
+    from .cycle_comparison import compare_cycle
+    from .cycle_solvers import DEFAULT_CYCLE_TOL
+    from .plotting.sweep_maps import PARAM_UNITS
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    tol = num("tol", args.tol)
+    free = "c_e" if args.free is None else args.free
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
+    c = compare_cycle(p, free=free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
+                      lam0=num("lam0", args.lam0), start=num("start", args.start),
+                      tol=DEFAULT_CYCLE_TOL if tol is None else tol, options=sim_options(args))
+    plot_file = None
+    if plot_dir is not None:
+        from .plotting.cycle_convergence import cycle_convergence_figure
+        plot_file = cycle_convergence_figure(c, plot_dir / "cycle_convergence", args.fmt)
+    code = EXIT_OK if c.all_converged else EXIT_FAILED
+    if args.json:
+        doc = c.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
+        return code
+    unit = PARAM_UNITS.get(free, "")
+    print(f"preset {args.preset}: the periodic cycle's lam and {free} with x_L = {c.x_l:g} m, "
+          f"x_R = {c.x_r:g} m, tol = {c.tol:g} m")
+    head = ("method", "lam", f"{free} {unit}".strip(), "|residual| m", "invariant", "iter",
+            "n_sim", "time ms", "cause")
+    if c.has_reference:
+        head = head[:3] + ("|lam/lam*-1|", f"|{free}/{free}*-1|") + head[3:]
+    rows = [head]
+    for r in c.results:
+        res = max((abs(v) for v in r.residual), default=math.nan)
+        value = math.nan if r.free_value is None else r.free_value
+        cells = [r.method, f"{r.lam:.12f}", f"{value:.10g}"]
+        if c.has_reference:
+            cells += [f"{e:.1e}" for e in c.errors(r)]
+        cells += [f"{res:.1e}", f"{c.invariant_error(r):.1e}", str(r.iterations), str(r.n_sim),
+                  f"{r.time_s * 1e3:.1f}", r.cause]
+        rows.append(tuple(cells))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    for row in rows:
+        print("  ".join(cell.rjust(w) if i else cell.ljust(w)
+                        for i, (cell, w) in enumerate(zip(row, widths))))
+    print("invariant: (E_e + E_cf + 2 f_f (x_R - x_L)) / (q_in (1 - ((x_m + x_L)/(x_m + x_R))"
+          "^(n-1))) - 1, exact at periodicity (docs/cycle.md)")
+    if c.has_reference:
+        print(f"closed-form reference: lam* = {c.lam_ref:.13g}, {free}* = {c.free_ref:.13g} "
+              f"{unit} (the invariant and the stroke's lam*, docs/reference.md)")
+    spread = c.spread
+    if math.isfinite(spread[0]):
+        print(f"spread between the converged methods: lam {spread[0]:.1e}, {free} "
+              f"{spread[1]:.1e} (relative)")
+    for r in c.results:
+        if not r.converged:
+            print(f"{r.method}: {r.message}")
+    if plot_file is not None:
+        print(f"convergence figure: {plot_file}")
     return code
 
 

@@ -28,9 +28,9 @@ LOSSY = le.EngineParams.from_preset("paper-eq3").replace(f_f=20.0, c_f=2.0)
 LOSSY_GRID = {"p_l": [2.0e5, 2.25e5], "m_s": [1.5, 2.0, 2.5]}
 TARGETS = {"x_l": -0.02, "x_r": 0.021}
 REL = 1e-9
-#: Tolerance on the turning points, m: the default (1e-10) lets lam and c_e differ by what
-#: tol allows (~1e-8 relative: x_R moves little with c_e) between two solves from different
-#: starts; 1e-12 holds them to REL.
+#: Tolerance on the turning points, m (passed explicitly): at 1e-10 lam and c_e of two solves
+#: from different starts differ by what tol allows (~1e-8 relative: x_R moves little with
+#: c_e); 1e-12 holds them to REL.
 TIGHT = 1e-12
 
 
