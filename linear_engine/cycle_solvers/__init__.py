@@ -27,10 +27,10 @@ __all__ = ["solve_cycle", "operating_point", "CYCLE_METHODS", "OPERATING_METHODS
            "DEFAULT_CYCLE_TOL"]
 
 #: Methods of the design problem, and of the operating point.
-CYCLE_METHODS = ("newton", "ipopt", "shooting", "scipy")
+CYCLE_METHODS = ("newton", "ipopt", "shooting", "scipy", "collocation")
 OPERATING_METHODS = ("newton", "ipopt", "shooting", "scipy", "march")
 _MODULES = {"newton": "newton", "ipopt": "ipopt", "shooting": "shooting",
-            "scipy": "scipy_baseline", "march": "march"}
+            "scipy": "scipy_baseline", "march": "march", "collocation": "collocation"}
 
 #: Default tolerance on the residuals (turning points), m: as for the stroke (``solve``),
 #: about 10x the integrator's accuracy; a looser tol leaves ill-conditioned keys (q_in)
