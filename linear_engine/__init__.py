@@ -11,7 +11,7 @@ The public API lives here::
 """
 from . import reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import Iterate, SolveResult
+from .results import Cause, Iterate, SolveResult
 from .limits import IntegrationError
 from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
@@ -23,7 +23,7 @@ from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, so
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
            "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]

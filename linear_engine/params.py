@@ -134,6 +134,7 @@ class EngineParams:
         for key, rule, ok in self._rules():
             if not ok:
                 raise ParameterError(key, getattr(self, key), rule)
+        check_finite_forces(self, self.lam_max, "lam_max")
 
     def _rules(self):
         """(key, rule, holds) for every rule; checked in this order."""
@@ -209,14 +210,7 @@ class EngineParams:
         base : EngineParams, str or None
             The parameter set (or preset name) the file's keys override.
         """
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as exc:
-            raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
-        except UnicodeDecodeError:
-            raise ParameterError("file", str(path), "must be UTF-8 text") from None
-        return cls.from_dict(_parse_toml(text, str(path)), base=base)
+        return cls.from_dict(read_toml(path), base=base)
 
     def replace(self, **changes: Any) -> "EngineParams":
         """A validated copy with ``changes`` applied."""
@@ -245,6 +239,68 @@ class EngineParams:
     def lam_bound(self) -> float:
         """``sqrt(p_l / p_r)``, the bound on ``lam*`` of the printed Eq. 3 (docs/reference.md)."""
         return math.sqrt(self.p_l / self.p_r)
+
+
+#: The largest force (N), load coefficient (N s/m) and power of a length
+#: that a parameter set may produce: squares and products of two stay
+#: finite in double precision (max ~1.8e308), as the stroke's own arithmetic needs.
+MAGNITUDE_MAX = 1e150
+
+
+def check_finite_forces(p: "EngineParams", lam: float, key: str = "lam") -> None:
+    """Raise ParameterError if a force of the stroke at bore scale ``lam`` (at
+    ``x0`` or ``x_s``), a power of a length in it, ``c_e``, ``c_f`` or ``f_f``
+    exceeds ``MAGNITUDE_MAX`` in magnitude, or the square of the stroke's
+    time scale ``m_s x_m / F`` lies below the normal doubles (docs/model.md,
+    "Keys"): the model's arithmetic would overflow double precision. Computed in logarithms, so
+    the check itself cannot overflow. The key blamed is the one that makes
+    the largest factor (``key`` for ``lam``).
+    """
+    log_max = math.log(MAGNITUDE_MAX)
+    n, x_mr, n_r = p.n, kick_head(p), kick_index(p)
+    r_key = "x_m" if p.x_mr is None else "x_mr"
+    nr_key = "n" if p.n_r is None else "n_r"
+
+    def power(base, base_key, expo=n, small_key=None, expo_key="n"):
+        """(key, log of base ** +-expo); a small base is blamed on ``small_key``."""
+        lb = math.log(base)
+        blame = expo_key if abs(expo) > 10 * abs(lb) else (
+            base_key if lb > 0 or small_key is None else small_key)
+        return blame, abs(expo * lb)
+    log_area = math.log(math.pi / 4) + 2 * math.log(p.b_l)
+    checks = [("b_l", 2 * math.log(p.b_l)), (key, 2 * math.log(lam))]
+    checks += [(k, math.log(getattr(p, k))) for k in ("c_e", "c_f", "f_f") if getattr(p, k) > 0]
+    log_force = -math.inf
+    for x, x_key in ((p.x0, "x0"), (p.x_s, "x_s")):
+        left = [("b_l", log_area), ("p_l", math.log(p.p_l)),
+                power((p.x_m + p.p_l_at) / (p.x_m + x), "p_l_at", small_key=x_key)]
+        kick = [(key, 2 * math.log(lam)), ("b_l", log_area), ("p_r", math.log(p.p_r)),
+                power((x_mr - p.p_r_at) / (x_mr - x), "p_r_at", n_r, x_key, nr_key)]
+        checks += [power(p.x_m + x, "x_m", small_key=x_key), power(p.x_m - x, "x_m", small_key=x_key),
+                   power(x_mr - x, r_key, n_r, x_key, nr_key)]
+        for term in (left, kick):
+            checks.append((max(term, key=lambda t: t[1])[0], sum(t[1] for t in term)))
+            log_force = max(log_force, sum(t[1] for t in term))
+    # The square of the stroke's time scale, m_s x_m / F, must be a normal double
+    # (1e-300 kg still integrates; below the normal range the time scale is 0).
+    log_t2 = math.log(p.m_s) + math.log(p.x_m) - log_force
+    checks += [power(p.x_m + p.p_l_at, "x_m", small_key="p_l_at"),
+               power(x_mr - p.p_r_at, r_key, n_r, "p_r_at", nr_key),
+               power(p.x_m - p.x_s, "x_m", n - 1, small_key="x_s")]
+    if p.q_in > 0:
+        heat = [("q_in", math.log(p.q_in)), power(p.x_m - p.x_s, "x_m", n - 1, "x_s")]
+        checks.append((max(heat, key=lambda t: t[1])[0], sum(t[1] for t in heat)))
+    for blame, log_value in checks:
+        if log_value > log_max:
+            value = lam if blame == key else getattr(p, blame)
+            raise ParameterError(blame, value, f"too large (or small) for double precision: "
+                                 f"with it a force, a load or a power of a length in the "
+                                 f"stroke at lam = {lam:g} exceeds {MAGNITUDE_MAX:g} (SI "
+                                 "units), where the model's arithmetic overflows")
+    if log_t2 < math.log(sys.float_info.min):
+        raise ParameterError("m_s", p.m_s, f"too small for double precision: the square of the "
+                             f"stroke's time scale m_s x_m / F at lam = {lam:g} is below "
+                             f"{sys.float_info.min:.3g} s^2")
 
 
 def kick_head(p) -> Any:
@@ -283,6 +339,24 @@ def _check_keys(values: Mapping[str, Any]) -> None:
     for key in values:
         if key not in valid:
             raise ParameterError(_shown(key), values[key], f"unknown key; valid keys: {', '.join(valid)}")
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """The ``key = value`` items of a flat TOML parameter file (keys not yet checked).
+
+    Raises
+    ------
+    ParameterError
+        With key ``"file"`` for a file that cannot be read or is not flat TOML.
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError("file", str(path), f"must be a readable file ({exc.strerror})") from None
+    except UnicodeDecodeError:
+        raise ParameterError("file", str(path), "must be UTF-8 text") from None
+    return _parse_toml(text, str(path))
 
 
 def _parse_toml(text: str, where: str) -> dict[str, Any]:
