@@ -47,6 +47,7 @@ import numpy as np
 from .. import model
 from ..cycle import CycleIterate
 from ..results import Cause
+from ..solvers.collocation import _nodes as _stroke_nodes
 from .base import CycleOutcome, CycleProblem, try_run
 
 __all__ = ["design", "N_MESH", "DEGREE"]
@@ -60,15 +61,9 @@ _X_MARGIN = 0.5
 
 
 def _nodes(degree: int):
-    """Local Radau nodes [0, c_1..c_d] and the derivative matrix C of their Lagrange basis."""
-    tau = np.array([0.0] + list(ca.collocation_points(degree, "radau")))
-    C = np.zeros((degree + 1, degree + 1))
-    for j in range(degree + 1):
-        L = np.poly1d([1.0])
-        for r in range(degree + 1):
-            if r != j:
-                L *= np.poly1d([1.0, -tau[r]]) / (tau[j] - tau[r])
-        C[j] = np.polyder(L)(tau)
+    """Local Radau nodes [0, c_1..c_d] and the derivative matrix C of their Lagrange basis
+    (the stroke's collocation builds them)."""
+    tau, C, _ = _stroke_nodes(degree, "radau")
     return tau, C
 
 
