@@ -9,21 +9,23 @@ The public API lives here::
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
     c = le.solve_cycle(p, free="c_e")          # the periodic cycle: lam and c_e
 """
-from . import reference
+from . import collection, reference
+from .comparison import Comparison, compare
+from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
+from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
+from .limits import IntegrationError
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import Cause, Iterate, SolveResult
-from .limits import IntegrationError
-from .stroke import SimOptions, SimResult, simulate
 from .solvers import METHODS, options_of, solve
+from .stroke import SimOptions, SimResult, simulate
 from .sweeps import SweepTable, parse_grid, read_sweep, sweep
 from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
-from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
-from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 
-__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
-           "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Cause", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
+__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
+           "simulate", "SimOptions", "SimResult", "IntegrationError",
+           "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate",
+           "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]

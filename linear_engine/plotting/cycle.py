@@ -11,10 +11,10 @@ from pathlib import Path
 
 import numpy as np
 
-from . import model
-from .cycle import CycleResult
-from .params import EngineParams, ParameterError, kick_head
-from .plotting.style import (COLORS, COLUMN_IN, DASHES, new_figure, panel_label,
+from .. import model
+from ..cycle import CycleResult
+from ..params import EngineParams, ParameterError, kick_head
+from .style import (COLORS, COLUMN_IN, DASHES, new_figure, panel_label,
                              plain_log_ticks, save, styled)
 
 __all__ = ["cycle_figure"]
