@@ -12,7 +12,7 @@ import linear_engine as le
 from linear_engine import reference as ref
 from linear_engine.results import Cause
 from linear_engine.solvers import scipy_baseline
-from linear_engine.solvers.base import Problem
+from linear_engine.solvers.base import RootProblem
 from linear_engine.solvers.scipy_baseline import x_max_scipy
 from linear_engine.xmax import XmaxEvaluator
 
@@ -135,7 +135,8 @@ def test_heuristic_stops_on_a_bound_pointing_outward():
 
 def test_scipy_reports_an_unbracketed_root():
     p = EQ3.replace(lam_max=1.0)
-    out = scipy_baseline.run(Problem(p, 1.0, 1e-12, XmaxEvaluator(p)), scipy_baseline.Options())
+    prob = RootProblem(p, 1.0, 1e-12, XmaxEvaluator(p))
+    out = scipy_baseline.run(prob, scipy_baseline.Options())
     assert out.cause is Cause.ROOT_OUTSIDE_BOUNDS and "not bracketed" in out.failure
     assert out.n_sim_extra == 2
 

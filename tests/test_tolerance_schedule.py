@@ -12,7 +12,7 @@ import pytest
 import linear_engine as le
 from linear_engine import cli, reference
 from linear_engine.results import Cause
-from linear_engine.solvers.base import Problem, Schedule
+from linear_engine.solvers.base import RootProblem, Schedule
 from linear_engine.xmax import XmaxEvaluator
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")
@@ -71,7 +71,7 @@ def test_a_tol_the_user_level_resolves_needs_no_tighter_stroke():
 
 # -- integrator error never decides ----------------------------------------------------------------
 def _problem(p, tol=1e-12):
-    return Problem(p, 1.0, tol, XmaxEvaluator(p))
+    return RootProblem(p, 1.0, tol, XmaxEvaluator(p))
 
 
 def test_within_tol_at_a_coarse_level_is_not_converged():

@@ -22,7 +22,7 @@ from ..results import Cause, SolveResult
 from ..limits import IntegrationError, check_resolvable
 from ..stroke import SimOptions
 from ..xmax import XmaxEvaluator
-from .base import Outcome, Problem
+from .base import Outcome, RootProblem
 
 __all__ = ["METHODS", "solve", "options_of", "default_start", "tol_floor", "check_inputs"]
 
@@ -138,7 +138,7 @@ def solve(p: EngineParams, method: str = "newton", lam0: float | None = None,
     mod, opts = _module(method), check_inputs(p, method, lam0, tol, options)
     check_resolvable(p, target=True)
     start = default_start(p) if lam0 is None else float(lam0)
-    prob = Problem(p, start, float(tol), XmaxEvaluator(p, sim_options))
+    prob = RootProblem(p, start, float(tol), XmaxEvaluator(p, sim_options))
 
     t0 = time.perf_counter()
     try:
@@ -158,7 +158,7 @@ def _cause_of(exc: IntegrationError) -> Cause:
     return Cause.INTO_HEAD if exc.reaches_head else Cause.OVERDAMPED
 
 
-def _finish(method: str, prob: Problem, out: Outcome, t0: float) -> SolveResult:
+def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveResult:
     p = prob.p
     lam, failure, cause = out.lam, out.failure, out.cause
     x_max = t_turn = energy = math.nan
@@ -208,7 +208,7 @@ def _finish(method: str, prob: Problem, out: Outcome, t0: float) -> SolveResult:
                        energy_out=float(energy), info=info)
 
 
-def _error_estimate(prob: Problem, s, info: dict) -> float:
+def _error_estimate(prob: RootProblem, s, info: dict) -> float:
     """The decisive level's error in ``s.x_max``, m: the method's own estimate
     (``info["integrator_error_estimate"]``, :class:`~.base.Schedule`), else
     the change from a stroke at ``s.lam`` that ``prob.ev`` already integrated
@@ -226,7 +226,7 @@ def _error_estimate(prob: Problem, s, info: dict) -> float:
     return err
 
 
-def _diagnose(prob: Problem, failure: str | None, cause: Cause | None,
+def _diagnose(prob: RootProblem, failure: str | None, cause: Cause | None,
               x_max: float) -> tuple[Cause, str]:
     """The cause of a result that did not converge, and in words what to try
     (may integrate the bounds)."""
@@ -237,7 +237,7 @@ def _diagnose(prob: Problem, failure: str | None, cause: Cause | None,
         return c, (f"{text}; {_TRY_INTEGRATOR}" if c is Cause.INTEGRATOR_FAILURE else text)
     try:
         # A bound whose stroke reaches the kickback head counts as x_max = x_m,
-        # an overdamped one as its rest point (Problem.x_max): that still
+        # an overdamped one as its rest point (RootProblem.x_max): that still
         # tells where the root is.
         (lo_x, lo), (hi_x, hi) = prob.x_max(p.lam_min), prob.x_max(p.lam_max)
     except IntegrationError as exc:

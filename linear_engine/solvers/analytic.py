@@ -13,7 +13,7 @@ import math
 
 from .. import reference
 from ..results import Cause
-from .base import Outcome, Problem, record
+from .base import Outcome, RootProblem, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -21,7 +21,7 @@ class Options:
     """The closed form has no options."""
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     """``lam*`` from the closed form: one iterate, no iterations
     (``Cause.NOT_APPLICABLE`` if ``c_e > 0``: the closed form needs a load-free stroke)."""
     p = prob.p

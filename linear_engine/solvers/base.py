@@ -17,7 +17,7 @@ from ..xmax import XmaxEvaluator
 
 
 @dataclasses.dataclass(frozen=True)
-class Problem:
+class RootProblem:
     """One root-finding problem ``x_max(lam) = x_s`` on ``[lam_min, lam_max]``.
 
     Attributes
@@ -113,7 +113,7 @@ class Outcome:
     info : dict
         Method-specific details for ``SolveResult.info``.
     n_sim_extra : int
-        Trajectory integrations done outside ``Problem.ev``.
+        Trajectory integrations done outside ``RootProblem.ev``.
     """
 
     lam: float
@@ -160,10 +160,10 @@ class Schedule:
     """Integrator tolerances per stroke for an iterative method (docs/numerics.md,
     "Tolerance schedule").
 
-    Each stroke runs at the loosest level of ``Problem.levels`` trusted for
+    Each stroke runs at the loosest level of ``RootProblem.levels`` trusted for
     the residual predicted there (``TRUSTED_BELOW``); a stroke predicted
     within ``FOLD tol`` of the root runs at the decisive level
-    (``Problem.decisive``), so that the stroke that converges is its own
+    (``RootProblem.decisive``), so that the stroke that converges is its own
     confirmation. Convergence is declared only on a decisive stroke, with
     ``|x_max - x_s| + err <= tol``, where ``err`` estimates that level's own
     error from the change against the last coarser stroke (:meth:`_estimate`).
@@ -171,7 +171,7 @@ class Schedule:
     the decisive level.
     """
 
-    def __init__(self, prob: Problem):
+    def __init__(self, prob: RootProblem):
         self.prob = prob
         self.decisive = prob.decisive
         self.err: float | None = None          # the decisive level's error estimate, m
@@ -191,7 +191,7 @@ class Schedule:
 
     def x_max(self, lam: float, predicted: float = math.inf, sure: bool = False
               ) -> tuple[float, SimResult | None, XmaxEvaluator]:
-        """``Problem.x_max`` at the level for ``predicted``, and that level.
+        """``RootProblem.x_max`` at the level for ``predicted``, and that level.
 
         With ``sure``, a residual below the error of its level (see
         :meth:`trusted`: the prediction missed) is integrated again at the
@@ -284,7 +284,7 @@ def flat_edge(p) -> tuple[float, float]:
     return lam_f, (-4 * lam_f * k_kick / stiff if stiff > 0 else 0.0)
 
 
-def flat_branch_start(prob: Problem) -> float:
+def flat_branch_start(prob: RootProblem) -> float:
     """``lam0``, or, if the piston does not move there, a start on the moving branch.
 
     On the flat branch (``F(x0) <= 0``, i.e. ``lam0 >= lam_f``) ``x_max = x0``
@@ -307,8 +307,8 @@ def flat_branch_start(prob: Problem) -> float:
     return _off_the_head(prob, new)
 
 
-def _reaches_head(prob: Problem, lam: float) -> bool:
-    """Whether the stroke at ``lam`` reaches the kickback head (see ``Problem.x_max``).
+def _reaches_head(prob: RootProblem, lam: float) -> bool:
+    """Whether the stroke at ``lam`` reaches the kickback head (see ``RootProblem.x_max``).
 
     Decided without integrating unless ``c_e > 0`` and the load-free stroke does.
     """
@@ -324,7 +324,7 @@ def _reaches_head(prob: Problem, lam: float) -> bool:
     return False
 
 
-def _off_the_head(prob: Problem, lam: float) -> float:
+def _off_the_head(prob: RootProblem, lam: float) -> float:
     """``lam``, or if its stroke reaches the head, the first midpoint toward ``lam_max`` that does not.
 
     A start there gives the derivative-based methods no usable value (the

@@ -67,7 +67,7 @@ from .. import model
 from ..params import EngineParams, ParameterError
 from ..limits import IntegrationError
 from ..results import Cause
-from .base import Outcome, Problem, check_int, record
+from .base import Outcome, RootProblem, check_int, record
 
 __all__ = ["Options", "run"]
 
@@ -303,7 +303,7 @@ def _interpolate(tr: _Transcription, sol: dict, tau_new: np.ndarray):
     return out_x, out_v
 
 
-def _first_guess(prob: Problem, tau: np.ndarray):
+def _first_guess(prob: RootProblem, tau: np.ndarray):
     """(lam, T, xs, vs) on ``tau`` from one stroke at ``lam0`` (or a sine if it does not move)."""
     p = prob.p
     lam = min(max(prob.lam0, p.lam_min), p.lam_max)
@@ -312,7 +312,7 @@ def _first_guess(prob: Problem, tau: np.ndarray):
     except IntegrationError as exc:
         if exc.x_limit is None:
             raise
-        s = None        # into the head, or creeping (Problem.x_max): no shape to stretch
+        s = None        # into the head, or creeping (RootProblem.x_max): no shape to stretch
     D = p.x_s - p.x0
     if s is not None and s.moves and s.t_turn > 0 and s.x_max > p.x0:
         # Stretch the stroke at lam0 so that it ends at x_s (same shape, same time).
@@ -338,7 +338,7 @@ def _status_ok(st: dict, resid: float) -> bool:
     return bool(st.get("success", False)) and resid <= 1e-8
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     tr = _transcription(opts.n_mesh, opts.degree, opts.scheme, opts.max_iter)
     lam_g, T_g, xs_g, vs_g, moved = _first_guess(prob, tr.tau)

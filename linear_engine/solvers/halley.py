@@ -22,7 +22,7 @@ import math
 
 from ..second_order import curvature
 from ..results import Cause
-from .base import Outcome, Problem, check_int, flat_branch_start, record
+from .base import Outcome, RootProblem, check_int, flat_branch_start, record
 from .secant import Bracket
 
 
@@ -54,13 +54,13 @@ def halley_in_mu(lam: float, r: float, d1: float, d2: float) -> float | None:
     return math.sqrt(mu) if mu > 0 else None
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     br, history, extra = Bracket(prob), [], 0
     lam = flat_branch_start(prob)
     r = math.nan
     for it in range(opts.max_iter + 1):
-        x, s = prob.x_max(lam)          # s is None: into the head, or creeping (Problem.x_max)
+        x, s = prob.x_max(lam)          # s is None: into the head, or creeping (RootProblem.x_max)
         record(history, lam, x)
         r = x - p.x_s
         br.update(lam, r)

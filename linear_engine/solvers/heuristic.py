@@ -40,7 +40,7 @@ import dataclasses
 
 
 from ..results import Cause
-from .base import Outcome, Problem, Schedule, check_positive, check_int, record
+from .base import Outcome, RootProblem, Schedule, check_positive, check_int, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -70,7 +70,7 @@ class Options:
         check_int("max_iter", self.max_iter)
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     """Iterate Eqs. 6-8 from ``prob.lam0`` (see the module docstring for what is added).
 
     Every evaluated ``lam`` is one entry of the history, starting with ``lam0``;
@@ -89,7 +89,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
         # Eq. 4 holds for every iterate, the start included.
         return done(0, failure=f"lam0 = {lam!r} lies outside [lam_min, lam_max] = [{lo}, {hi}]")
     # A stroke into the kickback head has x_max = x_m to within HEAD_GAP x_m,
-    # an overdamped one creeps to its rest point (Problem.x_max): Eqs. 6-8
+    # an overdamped one creeps to its rest point (RootProblem.x_max): Eqs. 6-8
     # go on with that value.
     x, _, ev = sched.x_max(lam, sure=True)
     record(history, lam, x)

@@ -17,7 +17,7 @@ import dataclasses
 import math
 
 from ..results import Cause
-from .base import Outcome, Problem, check_int, check_positive, record
+from .base import Outcome, RootProblem, check_int, check_positive, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -40,12 +40,12 @@ class Options:
         check_int("max_iter", self.max_iter)
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     history: list = []
 
     def residual(lam):
-        x = prob.x_max(lam)[0]     # into the head: x_m; creeping: its rest point (Problem.x_max)
+        x = prob.x_max(lam)[0]     # into the head: x_m; creeping: rest point (RootProblem.x_max)
         record(history, lam, x)
         return x - p.x_s
 

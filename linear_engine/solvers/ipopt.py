@@ -2,7 +2,7 @@
 ``lam_min <= lam <= lam_max`` as simple bounds.
 
 ``x_max`` enters as the embeddable :func:`~linear_engine.xmax.xmax_function`
-(every stroke counted in ``Problem.ev``); its derivative is the Callback's
+(every stroke counted in ``RootProblem.ev``); its derivative is the Callback's
 Jacobian, from the stroke's sensitivity equations. The Callback has no
 second derivatives, so IPOPT runs with a limited-memory (L-BFGS) Hessian.
 
@@ -41,7 +41,7 @@ import casadi as ca
 from ..params import ParameterError
 from ..xmax import xmax_function
 from ..results import Cause
-from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start,
+from .base import (Outcome, RootProblem, check_positive, check_int, flat_branch_start,
                    history_since)
 
 
@@ -73,7 +73,7 @@ class Options:
             check_positive("tol", self.tol)
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p, ev = prob.p, prob.ev
     f = xmax_function(p, evaluator=ev)
     lam = ca.MX.sym("lam")

@@ -7,7 +7,7 @@ iterate tells on which side the root lies: the iterates keep a bracket
 inside ``[lam_min, lam_max]``, and a Newton step that leaves it (or a flat
 branch, where ``dr/dlam = 0``, or a stroke into the kickback head or one
 that the load overdamps, which have no derivative but tell the side of the
-root, see ``Problem.x_max``) is replaced by bisection. With
+root, see ``RootProblem.x_max``) is replaced by bisection. With
 ``backend="casadi"`` CasADi's own ``rootfinder`` (plugin ``newton`` or
 ``kinsol``) does the iteration on the embeddable ``x_max`` Function instead.
 """
@@ -22,7 +22,7 @@ import casadi as ca
 from ..params import ParameterError
 from ..results import Cause
 from ..xmax import xmax_function
-from .base import (Outcome, Problem, Schedule, check_int, flat_branch_start, flat_edge,
+from .base import (Outcome, RootProblem, Schedule, check_int, flat_branch_start, flat_edge,
                    history_since, record)
 
 
@@ -52,7 +52,7 @@ class Options:
             raise ParameterError("plugin", self.plugin, "must be 'newton' or 'kinsol'")
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     if opts.backend == "casadi":
         return _run_casadi(prob, opts)
     p = prob.p
@@ -60,7 +60,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
     lam, history, exits = prob.lam0, [], {}
     sched, predicted, prev = Schedule(prob), math.inf, None
     for it in range(opts.max_iter + 1):
-        # s is None: into the head, or creeping (Problem.x_max)
+        # s is None: into the head, or creeping (RootProblem.x_max)
         x_max, s, ev = sched.x_max(lam, predicted)
         record(history, lam, x_max)
         r = x_max - p.x_s
@@ -139,7 +139,7 @@ def _step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:
     return math.sqrt(mu) if mu > 0 else None
 
 
-def _run_casadi(prob: Problem, opts: Options) -> Outcome:
+def _run_casadi(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     f = xmax_function(p, evaluator=prob.ev)
     lam = ca.MX.sym("lam")

@@ -19,7 +19,7 @@ import math
 
 from ..limits import IntegrationError
 from . import newton
-from .base import Outcome, Problem, check_int, check_positive
+from .base import Outcome, RootProblem, check_int, check_positive
 
 #: sqrt of the double-precision machine epsilon: the textbook relative step.
 SQRT_EPS = math.sqrt(2.0 ** -52)
@@ -48,7 +48,7 @@ class Options:
         check_int("max_iter", self.max_iter)
 
 
-def fd_slope(prob: Problem, lam: float, x_max: float, rel_step: float, ev=None) -> float:
+def fd_slope(prob: RootProblem, lam: float, x_max: float, rel_step: float, ev=None) -> float:
     """``dx_max/dlam`` at ``lam`` (m) from one more stroke, forward (else backward).
 
     ``x_max`` is the turning point already known at ``lam`` (integrated at
@@ -85,17 +85,17 @@ class _FDStroke:
 
 
 @dataclasses.dataclass(frozen=True)
-class _FDProblem(Problem):
-    """A Problem whose strokes carry the forward-difference slope as ``dx_max_dlam``."""
+class _FDProblem(RootProblem):
+    """A RootProblem whose strokes carry the forward-difference slope as ``dx_max_dlam``."""
 
     rel_step: float = SQRT_EPS
 
     def x_max(self, lam, ev=None):
-        x, s = Problem.x_max(self, lam, ev)
+        x, s = RootProblem.x_max(self, lam, ev)
         return (x, s) if s is None or not s.moves else (x, _FDStroke(self, s, ev))
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     fd = _FDProblem(prob.p, prob.lam0, prob.tol, prob.ev, prob.levels, rel_step=opts.fd_step)
     out = newton.run(fd, newton.Options(max_iter=opts.max_iter))
     out.info["fd_step"] = opts.fd_step

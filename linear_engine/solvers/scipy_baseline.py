@@ -28,7 +28,7 @@ from .. import reference
 from ..params import EngineParams, ParameterError
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
 from ..results import Cause
-from .base import Outcome, Problem, check_positive, check_int, record
+from .base import Outcome, RootProblem, check_positive, check_int, record
 
 __all__ = ["Options", "run", "x_max_scipy"]
 
@@ -197,7 +197,7 @@ class Options:
         check_int("max_iter", self.max_iter)
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     """brentq on ``x_max_scipy(lam) - x_s`` over ``[lam_min, lam_max]`` (``lam0`` unused)."""
     p = prob.p
     history: list = []
@@ -207,7 +207,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
         try:
             x, _, n = _integrate(p, float(lam), opts.rtol, opts.atol)
         except IntegrationError as exc:
-            # x_max = x_m to within HEAD_GAP x_m: beyond x_s (as Problem.x_max).
+            # x_max = x_m to within HEAD_GAP x_m: beyond x_s (as RootProblem.x_max).
             if not (exc.reaches_head and p.x_s < p.x_m * (1.0 - HEAD_GAP)):
                 raise
             x, n = p.x_m, 0

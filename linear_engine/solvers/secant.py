@@ -16,7 +16,7 @@ import dataclasses
 import math
 
 from ..results import Cause
-from .base import Outcome, Problem, check_int, check_positive, record
+from .base import Outcome, RootProblem, check_int, check_positive, record
 
 
 @dataclasses.dataclass(frozen=True)
@@ -43,7 +43,7 @@ class Options:
 class Bracket:
     """The interval ``(lo, hi)`` inside ``[lam_min, lam_max]`` known to hold the root."""
 
-    def __init__(self, prob: Problem):
+    def __init__(self, prob: RootProblem):
         self.lo, self.hi = prob.p.lam_min, prob.p.lam_max
 
     def update(self, lam: float, r: float) -> None:
@@ -71,12 +71,12 @@ def secant_in_mu(lam0: float, r0: float, lam1: float, r1: float) -> float | None
     return math.sqrt(mu) if mu > 0 else None
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     br, history = Bracket(prob), []
 
     def residual(lam):
-        x = prob.x_max(lam)[0]     # into the head: x_m; creeping: its rest point (Problem.x_max)
+        x = prob.x_max(lam)[0]     # into the head: x_m; creeping: rest point (RootProblem.x_max)
         record(history, lam, x)
         br.update(lam, x - p.x_s)
         return x - p.x_s

@@ -17,7 +17,7 @@ CasADi's ``rootfinder`` (plugin ``newton``, or ``kinsol`` with its line
 search) iterates on a Callback whose Jacobian comes from those
 sensitivities. ``Outcome.n_sim_extra`` counts the CVODES runs made for the
 residual: one per distinct ``u`` the rootfinder evaluates (the residual and
-its Jacobian at the same ``u`` share one run). The strokes of ``Problem.ev``
+its Jacobian at the same ``u`` share one run). The strokes of ``RootProblem.ev``
 (the initial guess of ``T`` and the check below) are counted there.
 
 Shooting may also converge to a root that is not the first turning point
@@ -38,7 +38,7 @@ from .. import model
 from ..params import ParameterError
 from ..stroke import SimOptions
 from ..results import Cause
-from .base import Outcome, Problem, check_int, flat_branch_start, record
+from .base import Outcome, RootProblem, check_int, flat_branch_start, record
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
@@ -96,7 +96,7 @@ def _integrator(opts: SimOptions) -> ca.Function:
 class _Shooter:
     """R(u) and dR/du from one sensitivity integration, memoized on the last u."""
 
-    def __init__(self, prob: Problem, T_guess: float):
+    def __init__(self, prob: RootProblem, T_guess: float):
         p = prob.p
         self.p, self.T_g = p, T_guess
         self.v_scale = (p.x_s - p.x0) / T_guess
@@ -186,7 +186,7 @@ class _Residual(ca.Callback):
         return self._jac
 
 
-def _t_guess(prob: Problem, lam: float) -> float:
+def _t_guess(prob: RootProblem, lam: float) -> float:
     """Stroke time at ``lam`` from one stroke, or a free-flight estimate if it does not move."""
     s = prob.ev(lam)
     if s.moves:
@@ -199,7 +199,7 @@ def _t_guess(prob: Problem, lam: float) -> float:
     return 2.0 * math.sqrt(2.0 * p.m_s * (p.x_s - p.x0) / scale)
 
 
-def run(prob: Problem, opts: Options) -> Outcome:
+def run(prob: RootProblem, opts: Options) -> Outcome:
     p = prob.p
     lam_start = flat_branch_start(prob)
     T_g = _t_guess(prob, lam_start)
