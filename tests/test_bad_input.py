@@ -10,27 +10,15 @@ inputs shared by every command, and the output folders.
 """
 from __future__ import annotations
 
-import contextlib
-import io
 import os
 from pathlib import Path
 
 import pytest
 
-import linear_engine as le
 from linear_engine import cli
 from linear_engine import io as le_io
 
 PREFIX = "linear-engine: error: "
-EQ3 = le.EngineParams.from_preset("paper-eq3")      # x_s = 0.0225, x_m = 0.0275, lam 0.25 .. 4
-
-
-def _has_sweep() -> bool:
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        return cli.main(["sweep", "--help"]) == 0
-
-
-HAS_SWEEP = _has_sweep()
 
 
 def command(name: str, out: Path) -> list[str]:
@@ -45,9 +33,7 @@ def command(name: str, out: Path) -> list[str]:
     }[name]
 
 
-COMMANDS = [pytest.param(c, marks=pytest.mark.skipif(
-    c == "sweep" and not HAS_SWEEP, reason="linear-engine sweep is not there yet"))
-    for c in ("simulate", "solve", "compare", "reproduce", "sweep")]
+COMMANDS = ("simulate", "solve", "compare", "reproduce", "sweep")
 
 
 def run(capsys, argv):
@@ -175,7 +161,7 @@ def test_unknown_preset(capsys, tmp_path, cmd):
 OUTPUT_OPTION = {"simulate": "--plot", "compare": "--plot", "reproduce": "--out", "sweep": "--out"}
 
 
-@pytest.mark.parametrize("cmd", [c for c in COMMANDS if c.values[0] != "solve"])
+@pytest.mark.parametrize("cmd", [c for c in COMMANDS if c != "solve"])
 def test_unwritable_output_folder(capsys, tmp_path, cmd):
     blocker = tmp_path / "a file"
     blocker.write_text("not a folder\n")
@@ -223,7 +209,6 @@ def test_command_options(capsys, tmp_path, argv, words):
     assert files_under(tmp_path) == []
 
 
-@pytest.mark.skipif(not HAS_SWEEP, reason="linear-engine sweep is not there yet")
 @pytest.mark.parametrize("grid, words", [
     ("q_in", ["--grid", "'q_in'", "KEY=START:STOP:NUM"]),
     ("bore=1:2:3", ["bore", "unknown key"]),

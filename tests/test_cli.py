@@ -9,12 +9,10 @@ import sys
 import pytest
 from helpers import assert_one_error_line
 
-from linear_engine import EngineParams
 from linear_engine import cli, stroke
 from linear_engine.stroke import IntegrationError, simulate
+from presets import EQ3, BDC
 
-EQ3 = EngineParams.from_preset("paper-eq3")
-BDC = EngineParams.from_preset("paper-bdc")
 RESULT_FIELDS = {"lam", "x_max", "t_turn", "dx_max_dlam", "energy_out", "moves", "t", "x", "v"}
 
 

@@ -21,9 +21,8 @@ from sweeps_helpers import files_under, run
 import linear_engine as le
 from linear_engine.cycle_comparison import (CycleComparison, closed_form_design,
                                             compare_cycle, invariant_error)
+from presets import EQ3, BDC
 
-BDC = le.EngineParams.from_preset("paper-bdc")
-EQ3 = le.EngineParams.from_preset("paper-eq3")
 LOSSY = EQ3.replace(f_f=20.0, c_f=2.0)
 TARGETS = {"x_l": -0.02, "x_r": 0.021}
 REL = 1e-9

@@ -12,12 +12,11 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 import linear_engine as le
-from linear_engine import EngineParams, ParameterError
+from linear_engine import ParameterError
 from linear_engine.cycle import CycleFailure, simulate_cycle
 from linear_engine.results import Cause
+from presets import EQ3, BDC
 
-EQ3 = EngineParams.from_preset("paper-eq3")
-BDC = EngineParams.from_preset("paper-bdc")
 TOL = 1e-12
 
 # name -> (params, x_l, x_r): both presets and two non-symmetric cases (targets off

@@ -9,9 +9,8 @@ from scipy.integrate import solve_ivp
 
 import linear_engine as le
 from linear_engine import EngineParams, ParameterError, reference
+from presets import EQ3, BDC
 
-EQ3 = EngineParams.from_preset("paper-eq3")
-BDC = EngineParams.from_preset("paper-bdc")
 
 
 def test_defaults_follow_x_m_and_n():

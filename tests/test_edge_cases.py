@@ -18,9 +18,8 @@ from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.limits import HEAD_GAP, IntegrationError
 from linear_engine.solvers.base import flat_edge
+from presets import EQ3, BDC
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 
 
 def assert_closed_form(p, lam, x_tol=1e-10, d_rtol=1e-7):

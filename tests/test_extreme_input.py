@@ -11,8 +11,8 @@ import pytest
 import linear_engine as le
 from linear_engine import cli
 from helpers import assert_one_error_line
+from presets import EQ3
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
 OVERFLOWS = [("b_l", 1e300), ("c_e", 1e160), ("x_m", 1e300), ("n", 450.0), ("p_l", 1e308),
              ("f_f", 1e160), ("m_s", 5e-324), ("m_s", 1e-310), ("n_r", 450.0), ("c_f", 1e160)]
 

@@ -17,8 +17,8 @@ import linear_engine as le
 from linear_engine import cli
 from linear_engine.results import Cause
 from linear_engine.xmax import XmaxEvaluator
+from presets import EQ3
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")          # lam* = 1.0404, bounds 0.25 .. 4
 TINY = le.SimOptions(max_num_steps=3)
 ITERATED = [m for m in le.METHODS if m != "analytic"]   # analytic has no iterations
 

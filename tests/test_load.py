@@ -22,9 +22,8 @@ import linear_engine as le
 from linear_engine.results import Cause
 from linear_engine import cli
 from linear_engine.comparison import compare
+from presets import EQ3, BDC
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 METHODS = [m for m in le.METHODS if m != "analytic"]
 
 CASES = {

@@ -2,9 +2,7 @@
 baseline (finite differences) on two cycle problems, each optimum checked against
 an independent condition; bad input; infeasibility; the CLI."""
 import json
-import math
 
-import numpy as np
 import pytest
 from scipy.optimize import brentq
 

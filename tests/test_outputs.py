@@ -15,11 +15,10 @@ from helpers import assert_one_error_line
 import linear_engine as le
 from linear_engine import cli, plotting, reference
 from linear_engine.comparison import PAPER_LAM, compare
+from presets import EQ3, BDC
 
 ROOT = Path(__file__).resolve().parents[1]
 SCRIPTS = ROOT / "scripts"
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 MAGIC = {"png": b"\x89PNG\r\n\x1a\n", "pdf": b"%PDF", "svg": b"<?xml"}
 FIGURES = ("fig2_paper-eq3", "fig3_paper-eq3", "fig2_paper-bdc", "fig3_paper-bdc", "lam_star_xm")
 

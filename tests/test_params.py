@@ -6,9 +6,8 @@ import math
 import pytest
 
 from linear_engine import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+from presets import EQ3, BDC
 
-EQ3 = EngineParams.from_preset("paper-eq3")
-BDC = EngineParams.from_preset("paper-bdc")
 KEYS = EngineParams.keys()
 
 

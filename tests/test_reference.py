@@ -11,9 +11,8 @@ from scipy.integrate import quad, solve_ivp
 
 from linear_engine import EngineParams
 from linear_engine import reference as ref
+from presets import EQ3, BDC
 
-EQ3 = EngineParams.from_preset("paper-eq3")
-BDC = EngineParams.from_preset("paper-bdc")
 
 # docs/reference.md, "Known values".
 KNOWN_LAM_STAR = [

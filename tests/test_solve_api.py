@@ -10,8 +10,8 @@ import linear_engine as le
 from linear_engine import reference
 from linear_engine.cli import main
 from linear_engine.results import Cause
+from presets import EQ3
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
 
 
 def test_methods_are_the_contract():

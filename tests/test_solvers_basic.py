@@ -15,9 +15,8 @@ from linear_engine.solvers import scipy_baseline
 from linear_engine.solvers.base import RootProblem
 from linear_engine.solvers.scipy_baseline import x_max_scipy
 from linear_engine.xmax import XmaxEvaluator
+from presets import EQ3, BDC
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 METHODS = ("heuristic", "scipy", "analytic")
 
 # Non-symmetric cases: direct collocation and friends can be accidentally

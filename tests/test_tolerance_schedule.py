@@ -14,9 +14,8 @@ from linear_engine import cli, reference
 from linear_engine.results import Cause
 from linear_engine.solvers.base import RootProblem, Schedule
 from linear_engine.xmax import XmaxEvaluator
+from presets import EQ3, BDC
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 ASYM = EQ3.replace(x0=-0.01, p_l_at=-0.01, p_r_at=0.005)
 PRESETS = {"paper-eq3": EQ3, "paper-bdc": BDC, "asymmetric": ASYM}
 

@@ -10,9 +10,8 @@ import linear_engine as le
 from linear_engine import reference
 from linear_engine.stroke import IntegrationError, SimOptions, simulate
 from linear_engine.xmax import XmaxEvaluator, xmax_function
+from presets import EQ3, BDC
 
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 CASES = {
     "paper-eq3": EQ3,
     "paper-bdc": BDC,

@@ -8,10 +8,9 @@ import linear_engine as le
 from linear_engine import reference
 from linear_engine.second_order import curvature
 from linear_engine.stroke import SimOptions
+from presets import EQ3, BDC
 
 NEW = ("newton-fd", "secant", "illinois", "halley")
-EQ3 = le.EngineParams.from_preset("paper-eq3")
-BDC = le.EngineParams.from_preset("paper-bdc")
 CASES = {
     "paper-eq3": EQ3,
     "paper-bdc": BDC,
