@@ -24,12 +24,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import re
 
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import cvodes, model
 from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable, creep_error,
                      free_stroke_reaches_head, free_work, head_error, rest_point, stiffness)
 from .params import EngineParams, ParameterError, check_int, check_positive
@@ -153,18 +152,7 @@ def _integrator(opts: SimOptions):
            "quad": T * ca.vertcat(P.c_e * v ** 2, model.area(P) * model.pressure_kick(P, x) * v,
                                   2 * P.c_e * v * sv)}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
-    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
-          "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
-          # failures reach the user as IntegrationError, not as CVODES chatter
-          "disable_internal_warnings": True, "show_eval_warnings": False}
-    if opts.method == "adams":
-        # Adams up to order 8, not CVODES's 12: near a head (a start close to
-        # -x_m, a stiff wall) the high orders' error estimates let x_max stray:
-        # over 2400 random parameter sets the largest error against the closed
-        # form fell from 1.5e-10 m to 3.8e-11 m (99th percentile 5.9e-12 ->
-        # 4.9e-12 m), at the same cost on the presets.
-        cv["max_order"] = 8
+    cv = cvodes.options(opts)
     # One integrator with the output grid (bracketing, trajectory), one with
     # the end point only (the short Newton steps: half the call's overhead).
     return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
@@ -175,9 +163,6 @@ def _integrator(opts: SimOptions):
 def _values(p: EngineParams) -> list:
     """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
     return [getattr(p, k) for k in EngineParams.keys()]
-
-
-_CV_FLAG = re.compile(r"CV_[A-Z_]+")
 
 
 class _Stroke:
@@ -208,8 +193,7 @@ class _Stroke:
         try:
             r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=[self.lam, T] + self.pv)
         except RuntimeError as exc:
-            m = _CV_FLAG.search(str(exc))
-            reason = m.group(0) if m else str(exc).splitlines()[-1]
+            reason = cvodes.flag(exc)
             if reason == "CV_TOO_MUCH_WORK":      # say which limit, so that it can be raised
                 reason += (f" (CVODES used its max_num_steps = {self.opts.max_num_steps} steps "
                            "within one chunk of the stroke)")

@@ -10,7 +10,7 @@ import casadi as ca
 from .params import EngineParams, ParameterError
 from .stroke import IntegrationError, SimOptions, SimResult, simulate
 
-__all__ = ["XmaxEvaluator", "xmax_function"]
+__all__ = ["XmaxEvaluator", "xmax_function", "Differentiable"]
 
 
 class XmaxEvaluator:
@@ -74,27 +74,29 @@ class XmaxEvaluator:
             return math.nan
 
 
-class _Jacobian(ca.Callback):
-    def __init__(self, name, ev: XmaxEvaluator, opts):
+class Differentiable(ca.Callback):
+    """A Python function ``f: R^n -> R^m`` and its Jacobian as one CasADi Function.
+
+    It embeds in MX graphs (``nlpsol``, ``rootfinder``); its Jacobian is the
+    Callback ``jacobian(x)`` (an ``m x n`` array): no finite differences, no
+    second derivatives (use a quasi-Newton Hessian with it).
+
+    Parameters
+    ----------
+    name : str
+    value, jacobian : callable
+        ``value(x) -> (m,)`` and ``jacobian(x) -> (m, n)`` for ``x`` of shape ``(n,)``.
+    n_in, n_out : int
+        ``n`` and ``m``.
+    names : (str, str)
+        The names of the input and of the output.
+    """
+
+    def __init__(self, name: str, value, jacobian, n_in: int = 1, n_out: int = 1,
+                 names: tuple[str, str] = ("i0", "o0")):
         ca.Callback.__init__(self)
-        self.ev = ev
-        self.construct(name, opts)
-
-    def get_n_in(self):
-        return 2            # lam, and the nominal output x_max
-
-    def get_n_out(self):
-        return 1
-
-    def eval(self, arg):
-        return [self.ev.value(float(arg[0]), "dx_max_dlam")]
-
-
-class _Xmax(ca.Callback):
-    def __init__(self, name, ev: XmaxEvaluator, opts):
-        ca.Callback.__init__(self)
-        self.ev = ev
-        self.construct(name, opts)
+        self.value, self.jacobian, self.n, self.m, self.names = value, jacobian, n_in, n_out, names
+        self.construct(name, {"enable_fd": False})
 
     def get_n_in(self):
         return 1
@@ -103,20 +105,50 @@ class _Xmax(ca.Callback):
         return 1
 
     def get_name_in(self, i):
-        return "lam"
+        return self.names[0]
 
     def get_name_out(self, i):
-        return "x_max"
+        return self.names[1]
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.n, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.m, 1)
 
     def eval(self, arg):
-        return [self.ev.value(float(arg[0]), "x_max")]
+        return [ca.DM(self.value(arg[0].full().ravel()))]
 
     def has_jacobian(self):
         return True
 
     def get_jacobian(self, name, inames, onames, opts):
-        self._jac = _Jacobian(name, self.ev, opts)    # keep it alive with self
+        self._jac = _Jacobian(name, self, opts)    # keep it alive with self
         return self._jac
+
+
+class _Jacobian(ca.Callback):
+    """The Jacobian of a :class:`Differentiable`: inputs ``x`` and the nominal output."""
+
+    def __init__(self, name, f: Differentiable, opts):
+        ca.Callback.__init__(self)
+        self.f = f
+        self.construct(name, opts)
+
+    def get_n_in(self):
+        return 2
+
+    def get_n_out(self):
+        return 1
+
+    def get_sparsity_in(self, i):
+        return ca.Sparsity.dense(self.f.m if i else self.f.n, 1)
+
+    def get_sparsity_out(self, i):
+        return ca.Sparsity.dense(self.f.m, self.f.n)
+
+    def eval(self, arg):
+        return [ca.DM(self.f.jacobian(arg[0].full().ravel()))]
 
 
 def xmax_function(p: EngineParams, options: SimOptions | None = None,
@@ -129,5 +161,7 @@ def xmax_function(p: EngineParams, options: SimOptions | None = None,
     (``.ev``) whose ``n_sim`` counts the strokes integrated.
     """
     ev = evaluator or XmaxEvaluator(p, options)
-    f = _Xmax("x_max", ev, {"enable_fd": False})
+    f = Differentiable("x_max", lambda lam: ev.value(float(lam[0]), "x_max"),
+                       lambda lam: ev.value(float(lam[0]), "dx_max_dlam"), names=("lam", "x_max"))
+    f.ev = ev
     return f

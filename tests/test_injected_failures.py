@@ -58,7 +58,7 @@ def test_max_iter_one(method):
     assert r.iterations <= 1
     cause = {"heuristic": "max_iter = 1 reached", "newton": "max_iter = 1 reached",
              "ipopt": "Maximum_Iterations_Exceeded", "collocation": "Maximum_Iterations_Exceeded",
-             "shooting": "max_iteration_reached", "scipy": "max_iter = 1"}[method]
+             "shooting": "max_iter = 1 reached", "scipy": "max_iter = 1"}[method]
     assert cause in r.message
 
 

@@ -89,7 +89,7 @@ def test_ipopt_names_a_failed_stroke():
 @pytest.mark.parametrize("mname", [*METHODS, "shooting-kinsol"])
 @pytest.mark.parametrize("lam0", [0.5, 1.0])
 def test_root_outside_bounds(mname, lam0):
-    method, kw = METHODS.get(mname, ("shooting", {"plugin": "kinsol"}))
+    method, kw = METHODS.get(mname, ("shooting", {"backend": "casadi", "plugin": "kinsol"}))
     r = le.solve(EQ3.replace(lam_max=1.0), method, lam0, **kw)
     assert not r.converged
     assert "root outside bounds" in r.message and "raise lam_max" in r.message
@@ -100,8 +100,8 @@ def test_shooting_counts_and_time():
     assert r.converged
     n_shoot = r.info["n_shooting_integrations"]
     # one stroke for T_guess at lam0, one for the first-turn check (reused by
-    # the re-check), and the shooting's own integrations
-    assert r.n_sim == n_shoot + 2 + r.info["n_check"]
+    # the re-check), those of restarts of T, and the shooting's own integrations
+    assert r.n_sim == n_shoot + 2 + r.info["n_restart_strokes"] + r.info["n_check"]
     assert len(r.history) == n_shoot and r.history[0].lam == 1.0
     assert r.iterations in (len(r.history) - 1, len(r.history) - 2)   # + the final residual check
     assert r.info["T"] == pytest.approx(reference.t_turn(BDC, r.lam), rel=1e-6)
@@ -111,8 +111,17 @@ def test_shooting_counts_and_time():
 @pytest.mark.parametrize("p", [EQ3, BDC], ids=["paper-eq3", "paper-bdc"])
 @pytest.mark.parametrize("lam0", LAM0)
 def test_shooting_kinsol(p, lam0):
-    r = le.solve(p, "shooting", lam0, plugin="kinsol")
+    r = le.solve(p, "shooting", lam0, backend="casadi", plugin="kinsol")
     assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+
+
+@pytest.mark.parametrize("lam0", [2.83, 3.9123539232053424, 0.25, 0.3063439065108514])
+def test_shooting_keeps_lam_inside_the_bounds(lam0):
+    # Issue 11 item 2: from these starts the unbounded Newton step went to
+    # lam = 0.0052 or below 0 (CV_TOO_MUCH_WORK), or spent max_iter near lam_min.
+    r = le.solve(EQ3, "shooting", lam0)
+    assert r.converged and abs(r.lam - reference.lam_star(EQ3)) <= 1e-9, r.message
+    assert all(EQ3.lam_min <= h.lam <= EQ3.lam_max for h in r.history)
 
 
 def test_shooting_from_the_flat_branch_starts_off_it():
