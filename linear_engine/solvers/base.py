@@ -3,17 +3,16 @@ from __future__ import annotations
 
 import dataclasses
 import math
-
-import casadi as ca
-
-from .. import model
+from typing import TYPE_CHECKING
 
 from ..params import EngineParams
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
 from ..results import Iterate
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
-from ..stroke import SimResult
-from ..xmax import XmaxEvaluator
+
+if TYPE_CHECKING:       # CasADi only where it is used: the SciPy baseline imports this module
+    from ..stroke import SimResult
+    from ..xmax import XmaxEvaluator
 
 
 @dataclasses.dataclass(frozen=True)
@@ -115,6 +114,8 @@ def flat_edge(p) -> tuple[float, float]:
     a Newton step from the edge without integrating anything.
     Returns ``(lam_f, slope)``, or ``(inf, 0)`` if no lam moves the piston.
     """
+    import casadi as ca
+    from .. import model
     x = ca.SX.sym("x")
     g = model.force(p, p.x0, 0.0, 0.0)
     k_kick = g - model.force(p, p.x0, 0.0, 1.0)
@@ -153,6 +154,7 @@ def _reaches_head(prob: Problem, lam: float) -> bool:
 
     Decided without integrating unless ``c_e > 0`` and the load-free stroke does.
     """
+    from .. import model
     p = prob.p
     if not float(model.force(p, p.x0, 0.0, lam)) > 0 or not free_stroke_reaches_head(p, lam):
         return False

@@ -43,7 +43,7 @@ _MAX_CONTINUATIONS = 30
 _EPS = float(np.finfo(float).eps)
 
 
-def _scales(p: EngineParams, lam: float, f0: float) -> tuple[float, float]:
+def _scales(p: EngineParams, f0: float) -> tuple[float, float]:
     """Free-flight time (s) over the gap to the right head under ``F(x0)``, and a velocity scale (m/s)."""
     t_ff = math.sqrt(2.0 * p.m_s * (p.x_m - p.x0) / f0)
     return t_ff, (p.x_m - p.x0) / t_ff
@@ -74,7 +74,7 @@ def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
 
 def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | None,
                       f0: float) -> tuple[float, float, int]:
-    t_ff, v_scale = _scales(p, lam, f0)
+    t_ff, v_scale = _scales(p, f0)
     atol_x = DEFAULT_ATOL_REL * p.x_m if atol is None else atol
     atol_v = atol_x * v_scale / p.x_m
     m_s = p.m_s
@@ -88,10 +88,14 @@ def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | No
     c_heat = p.q_in * (n - 1) * (xm - p.x_s) ** (n - 1)
     f_f, c_e = p.f_f, p.c_e
 
+    # A trial stage of a step that is too long may lie beyond a head, where
+    # the power laws are not real: evaluate it just inside the head instead.
+    # The huge force there makes DOP853 reject that step and try a shorter
+    # one (aborting instead lost strokes that turn near, not at, the head).
+    x_lo, x_hi = -xm * (1.0 - _EPS), xm * (1.0 - _EPS)
+
     def rhs(t, z):
-        x, v = z
-        if not -xm < x < xm:                  # a trial stage beyond a head
-            raise _HeadCrash
+        x, v = min(max(z[0], x_lo), x_hi), z[1]
         force = (c_left + c_heat) / (xm + x) ** n - c_kick / (xm - x) ** n - f_f - c_e * v
         return (v, force / m_s)
 
@@ -102,22 +106,16 @@ def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | No
     t0, z0, horizon, calls = 0.0, (p.x0, 0.0), _HORIZON_FLIGHTS * t_ff, 0
     for _ in range(_MAX_CONTINUATIONS):
         calls += 1
-        try:
-            sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=rtol,
-                            atol=(atol_x, atol_v), events=turn)
-        except _HeadCrash:
-            raise IntegrationError(lam, "solve_ivp stepped beyond a cylinder head "
-                                        "(|x| >= x_m)") from None
+        sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=rtol,
+                        atol=(atol_x, atol_v), events=turn)
+        if np.max(sol.y[0]) > p.x_m * (1.0 - HEAD_GAP):
+            raise head_error(p, lam)          # an accepted step that close to the head
         if sol.status == 1 and sol.t_events[0].size:
             return float(sol.y_events[0][0][0]), float(sol.t_events[0][0]), calls
         if sol.status != 0:
             raise IntegrationError(lam, f"solve_ivp (DOP853) failed: {sol.message}")
         t0, z0, horizon = float(sol.t[-1]), tuple(sol.y[:, -1]), 2.0 * horizon
     raise IntegrationError(lam, "solve_ivp found no turning point (v stayed > 0)")
-
-
-class _HeadCrash(Exception):
-    pass
 
 
 def x_max_scipy(p: EngineParams, lam: float, rtol: float = DEFAULT_RTOL,
