@@ -124,6 +124,20 @@ def test_shooting_keeps_lam_inside_the_bounds(lam0):
     assert all(EQ3.lam_min <= h.lam <= EQ3.lam_max for h in r.history)
 
 
+def test_ipopt_does_not_step_onto_the_flat_branch():
+    # Issue 11 item 4: from lam0 = 1 (a stroke near the head, slope ~0) the first
+    # step went past the flat branch's edge lam_f = 2.54 (dx_max/dlam = 0 there) and
+    # IPOPT crept back until Maximum_Iterations_Exceeded at lam = 2.63; root 1.889.
+    p = EQ3.replace(b_l=0.03926183718537206, p_l=448250.47056104353, p_r=67528.22113135897,
+                    q_in=48.014819481325006, x_s=0.018838974669477412, n=1.1992958045550177,
+                    x_m=0.041324205686728156, m_s=13.221158138424098,
+                    x0=-0.00034191229211865196, p_l_at=-0.0173126285330535,
+                    p_r_at=0.001887577420650927)
+    r = le.solve(p, "ipopt", 1.0)
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+    assert r.info["ubx"] < p.lam_max and not reference.moves(p, r.info["ubx"] * (1 + 1e-9))
+
+
 def test_shooting_from_the_flat_branch_starts_off_it():
     p = CASES["x0=0"]
     assert not reference.moves(p, 2.0)

@@ -40,7 +40,7 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start,
+from .base import (Outcome, Problem, check_positive, check_int, flat_branch_start, flat_edge,
                    history_since)
 
 
@@ -72,6 +72,19 @@ class Options:
             check_positive("tol", self.tol)
 
 
+def _upper_bound(p) -> float:
+    """``lam_max``, or the edge ``lam_f`` of the flat branch if that lies inside the bounds.
+
+    Beyond ``lam_f`` the piston does not move (``x_max = x0 < x_s``, no root)
+    and ``dx_max/dlam = 0``: a step there leaves IPOPT without a direction.
+    From ``lam0 = 1`` a stroke near the head (slope ~0) gave a Newton step past
+    ``lam_f``, and IPOPT crept back by its regularization alone until
+    ``Maximum_Iterations_Exceeded``.
+    """
+    lam_f, _ = flat_edge(p)
+    return lam_f if p.lam_min < lam_f < p.lam_max else p.lam_max
+
+
 def run(prob: Problem, opts: Options) -> Outcome:
     p, ev = prob.p, prob.ev
     f = xmax_function(p, evaluator=ev)
@@ -91,8 +104,8 @@ def run(prob: Problem, opts: Options) -> Outcome:
                        {"ipopt": ip, "print_time": False, "error_on_fail": False,
                         "show_eval_warnings": False})
     start, n_err = len(ev.log), len(ev.errors)     # the start's stroke (if any) is history too
-    lam_start = flat_branch_start(prob)
-    sol = solver(x0=lam_start, lbx=p.lam_min, ubx=p.lam_max, lbg=0.0, ubg=0.0)
+    lam_start, ubx = flat_branch_start(prob), _upper_bound(p)
+    sol = solver(x0=lam_start, lbx=p.lam_min, ubx=ubx, lbg=0.0, ubg=0.0)
     st = solver.stats()
     lam_out = float(sol["x"])
     if math.isfinite(lam_out):       # IPOPT relaxes bounds by ~1e-8: report inside them
@@ -106,5 +119,6 @@ def run(prob: Problem, opts: Options) -> Outcome:
     if len(ev.errors) > n_err:
         failure = (failure or "IPOPT met a failed stroke") + f"; first stroke error: {ev.errors[n_err]}"
     return Outcome(lam_out, iters, history, failure=failure,
-                   info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start})
+                   info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start,
+                         "ubx": ubx})
 
