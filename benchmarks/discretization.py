@@ -3,7 +3,8 @@
     python benchmarks/discretization.py [--quick] [--out DIR]
 
 ``le.solve(p, "collocation", n_mesh=N, degree=d, scheme=s,
-estimate_error=False)`` for ``N`` in 5, 10, 15, 20, 30, 40, 60, 80 and ``d``
+estimate_error=False, mesh="uniform")`` (one uniform mesh: the orders are
+uniform-mesh facts; the default mesh is graded) for ``N`` in 5, 10, 15, 20, 30, 40, 60, 80 and ``d``
 in 2, 3, 4,
 Radau IIA (the default scheme; expected order ``2d - 1``) and
 Gauss-Legendre (expected ``2d``), against the closed-form ``lam*``. The
@@ -125,7 +126,7 @@ def main(argv=None) -> int:
                 for n in meshes:
                     t0 = time.perf_counter()
                     r = le.solve(p, "collocation", lam0=1.0, tol=1.0, n_mesh=n, degree=d,
-                                 scheme=scheme, estimate_error=False)
+                                 scheme=scheme, estimate_error=False, mesh="uniform")
                     times.append(time.perf_counter() - t0)
                     status = r.info.get("ipopt_status", "unknown")
                     ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")

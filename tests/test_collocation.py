@@ -12,6 +12,7 @@ import pytest
 
 import linear_engine as le
 from linear_engine import reference
+from linear_engine.results import Cause
 from linear_engine.solvers.collocation import Options
 
 EQ3 = le.EngineParams.from_preset("paper-eq3")
@@ -30,6 +31,8 @@ CASES = {
 
 
 def _lam(p, **options):
+    """lam on one mesh; uniform unless asked (the orders and the symmetry are uniform-mesh facts)."""
+    options.setdefault("mesh", "uniform")
     return le.solve(p, "collocation", 1.0, tol=1.0, estimate_error=False, **options).lam
 
 
@@ -104,11 +107,50 @@ def test_discretization_error_estimate_within_factor_10(p, n_mesh):
     assert true / 10 <= est <= 10 * true, (true, est)
 
 
-def test_coarse_mesh_says_to_refine():
+def test_coarse_mesh_is_refined_until_tol_is_met():
     r = le.solve(X0_0, "collocation", 1.0, tol=1e-6, n_mesh=3, degree=2)
+    assert r.converged, r.message
+    assert r.info["meshes"][:2] == [3, 6] and r.info["n_mesh"] > 3
+    assert r.info["x_max_error_estimate"] <= 0.5e-6
+
+
+@pytest.mark.parametrize("p", [ASYM, X0_0], ids=["x_s!=-x0", "x0=0"])
+def test_past_max_mesh_the_cause_is_discretization_with_the_mesh_needed(p):
+    r = le.solve(p, "collocation", 1.0, n_mesh=5, max_mesh=10, mesh="uniform")
     assert not r.converged
-    assert "raise n_mesh or degree" in r.message
-    assert r.info["x_max_error_estimate"] > 1e-6
+    assert r.info["cause"] == Cause.DISCRETIZATION.value
+    need = r.info["n_mesh_needed"]
+    assert need > 10 and f"n_mesh = {need}" in r.message and "raise max_mesh" in r.message
+    assert r.info["x_max_error_estimate"] > 0.5 * r.tol
+    # The order-7 extrapolation is right: that mesh meets tol (by the closed form).
+    lam_star = reference.lam_star(p)
+    err = abs(_lam(p, n_mesh=need) - lam_star) * abs(reference.dx_max_dlam(p, lam_star))
+    assert err <= 2 * r.tol, err
+
+
+# Issue 11 item 3: at the default tol (1e-12 m) the single 40-interval mesh
+# failed on most non-symmetric random sets (estimates 1e-8 and 2e-6 m here:
+# a stroke whose turn, or start, lies near a head).
+RANDOM = {
+    "turn near the head": EQ3.replace(
+        b_l=0.016740, p_l=842225.48752, p_r=8679646.09464, q_in=0.0, x_s=0.13736,
+        n=1.62319, x_m=0.13951, m_s=0.07097, x0=-0.07039, p_l_at=-0.09549,
+        p_r_at=-0.06385, lam_min=0.01725, lam_max=0.08171),
+    "friction": EQ3.replace(
+        b_l=0.01118, p_l=1740069.30862, p_r=3099985.03446, q_in=0.06156, x_s=0.03946,
+        n=1.08943, x_m=0.04012, m_s=4.23588, x0=-0.00498, p_l_at=0.02523, p_r_at=0.03563,
+        f_f=101.8377, lam_min=0.24084, lam_max=2.84933),
+}
+
+
+@pytest.mark.parametrize("name", RANDOM)
+def test_default_tol_met_by_refinement(name):
+    p = RANDOM[name]
+    lam_star = reference.lam_star(p)
+    r = le.solve(p, "collocation", lam_star * 0.9)
+    assert r.converged, r.message
+    assert abs(reference.x_max(p, r.lam) - p.x_s) <= r.tol
+    assert r.info["x_max_error_estimate"] <= 0.5 * r.tol
 
 
 def test_no_refinement_when_not_asked():
@@ -137,7 +179,8 @@ def test_root_outside_bounds_is_not_converged(p, lam0, bound):
 
 @pytest.mark.parametrize("key, value", [("n_mesh", 1), ("n_mesh", 2.5), ("degree", 0),
                                         ("degree", 10), ("scheme", "gauss"), ("max_iter", 0),
-                                        ("estimate_error", 1)])
+                                        ("estimate_error", 1), ("max_mesh", 1),
+                                        ("mesh", "adaptive")])
 def test_bad_options_raise_parameter_error(key, value):
     with pytest.raises(le.ParameterError) as exc:
         le.solve(EQ3, "collocation", 1.0, **{key: value})
