@@ -18,10 +18,6 @@ from .params import EngineParams
 __all__ = ["symbolic_params", "area", "pressure_left", "pressure_kick", "force_terms",
            "force", "ode"]
 
-#: The force terms of Eq. 3, in the order :func:`force_terms` returns them.
-FORCE_TERMS = ("left", "kick", "heat", "friction", "load")
-
-
 def symbolic_params() -> tuple[types.SimpleNamespace, ca.SX]:
     """SX symbols for every parameter key.
 

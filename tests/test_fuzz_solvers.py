@@ -50,11 +50,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
-from scipy.optimize import brentq
 
 import linear_engine as le
 from linear_engine import reference
 from linear_engine.limits import HEAD_GAP, check_resolvable
+from test_properties import _critical_load as critical_load
 
 SEED = 20261215
 N_CI = 30
@@ -69,17 +69,6 @@ COLUMNS = ("correct", "wrong", "nc_root", "nc_root_tol_recheck", "nc_no_root", "
 # -- the distribution --------------------------------------------------------------------
 def _lu(rng, lo, hi):
     return 10.0 ** rng.uniform(math.log10(lo), math.log10(hi))
-
-
-def critical_load(p: le.EngineParams, lam: float) -> float:
-    """``2 sqrt(k m_s)`` at the rest point ``F(x, 0) = 0`` of the unloaded stroke, N s/m."""
-    q = p.replace(c_e=0.0)
-    hi = next(p.x_m - (p.x_m - p.x0) * 2.0 ** -k for k in range(1, 200)
-              if reference.force(q, p.x_m - (p.x_m - p.x0) * 2.0 ** -k, lam) < 0)
-    x_eq = brentq(lambda x: reference.force(q, x, lam), p.x0, hi, xtol=1e-16)
-    h = 1e-6 * min(p.x_m - x_eq, p.x_m + x_eq)
-    k = -(reference.force(q, x_eq + h, lam) - reference.force(q, x_eq - h, lam)) / (2 * h)
-    return 2.0 * math.sqrt(k * p.m_s)
 
 
 def draw(rng) -> tuple[le.EngineParams, float] | None:
@@ -212,9 +201,10 @@ def _tol_recheck(r) -> bool:
         "when its tolerances tighten 10x" in r.message
 
 
-def campaign(sets) -> tuple[dict, list, dict, int]:
+def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
     """Counts per method and column, the failures (dicts), the causes of nc_root, and
-    how many sets have a root in bounds."""
+    how many sets have a root in bounds. With ``out``, the table so far is
+    written there every 25 sets (a long campaign shows its progress)."""
     counts = {m: collections.Counter() for m in METHODS}
     causes = {m: collections.Counter() for m in METHODS}
     failures, n_root = [], 0
@@ -244,6 +234,9 @@ def campaign(sets) -> tuple[dict, list, dict, int]:
             else:
                 col = "nc_no_root"
             counts[m][col] += 1
+        if out is not None and (i + 1) % 25 == 0:
+            out.write_text(f"(partial: {i + 1} of {len(sets)} sets)\n\n" +
+                           table(counts, causes, i + 1, n_root))
     return counts, failures, causes, n_root
 
 
@@ -303,7 +296,7 @@ def test_the_ivp_reference_meets_the_closed_form():
 
 def _run_and_check(n: int, out: Path | None):
     sets = draws(n)
-    counts, failures, causes, n_root = campaign(sets)
+    counts, failures, causes, n_root = campaign(sets, out)
     text = table(counts, causes, n, n_root)
     print("\n" + text)
     if out is not None:

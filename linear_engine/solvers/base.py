@@ -35,10 +35,6 @@ class Problem:
     tol: float
     ev: XmaxEvaluator
 
-    def residual(self, lam: float) -> float:
-        """``x_max(lam) - x_s``, m."""
-        return self.ev(lam).x_max - self.p.x_s
-
     def x_max(self, lam: float) -> tuple[float, SimResult | None]:
         """``(x_max, stroke)`` at ``lam``; ``(x_limit, None)`` for a stroke without
         a resolvable turning point whose supremum of ``x`` is known.

@@ -47,7 +47,7 @@ from ..stroke import SimOptions
 from ..xmax import Differentiable
 from .base import Outcome, Problem, check_int, flat_branch_start, record
 
-__all__ = ["Options", "run", "scaled_ode", "rootfinder_options"]
+__all__ = ["Options", "run", "scaled_ode", "rootfinder_options", "check_rootfinder"]
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
@@ -81,10 +81,15 @@ class Options:
 
     def __post_init__(self):
         check_int("max_iter", self.max_iter)
-        if self.backend not in ("own", "casadi"):
-            raise ParameterError("backend", self.backend, "must be 'own' or 'casadi'")
-        if self.plugin not in ("newton", "kinsol"):
-            raise ParameterError("plugin", self.plugin, "must be 'newton' or 'kinsol'")
+        check_rootfinder(self.backend, self.plugin)
+
+
+def check_rootfinder(backend: str, plugin: str) -> None:
+    """Raise ParameterError unless ``backend`` is own/casadi and ``plugin`` newton/kinsol."""
+    if backend not in ("own", "casadi"):
+        raise ParameterError("backend", backend, "must be 'own' or 'casadi'")
+    if plugin not in ("newton", "kinsol"):
+        raise ParameterError("plugin", plugin, "must be 'newton' or 'kinsol'")
 
 
 def rootfinder_options(plugin: str, abstol: float, max_iter: int) -> dict:
