@@ -35,8 +35,10 @@ scipy (newton's and the heuristic's failures of the tolerance re-check are
 counted apart: issue 11 item 1); at most 1% for shooting and collocation.
 
 CI runs ``N_CI`` sets. ``LINEAR_ENGINE_FUZZ=N`` runs N sets instead and
-writes the table (and one JSON line per failure) to
-``LINEAR_ENGINE_FUZZ_OUT`` (default ``fuzz_table.md`` in the current folder).
+writes the table (its numbers as ``.json``, one JSON line per failure as
+``.jsonl``) to ``LINEAR_ENGINE_FUZZ_OUT`` (default ``fuzz_table.md`` in the
+current folder); ``LINEAR_ENGINE_FUZZ_SHARD=i/k`` runs every k-th of those
+sets from the i-th (k processes; the JSON counts add up).
 """
 from __future__ import annotations
 
@@ -208,7 +210,7 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
     counts = {m: collections.Counter() for m in METHODS}
     causes = {m: collections.Counter() for m in METHODS}
     failures, n_root = [], 0
-    for i, (p, lam0) in enumerate(sets):
+    for k, (i, p, lam0) in enumerate(sets):
         has_root = root_in_bounds(p)
         n_root += has_root
         for m in METHODS:
@@ -234,9 +236,8 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
             else:
                 col = "nc_no_root"
             counts[m][col] += 1
-        if out is not None and (i + 1) % 25 == 0:
-            out.write_text(f"(partial: {i + 1} of {len(sets)} sets)\n\n" +
-                           table(counts, causes, i + 1, n_root))
+        if out is not None and (k + 1) % 25 == 0:
+            _write(out, counts, causes, k + 1, n_root, f"(partial: {k + 1} of {len(sets)} sets)\n\n")
     return counts, failures, causes, n_root
 
 
@@ -294,13 +295,21 @@ def test_the_ivp_reference_meets_the_closed_form():
     assert checked >= 20
 
 
-def _run_and_check(n: int, out: Path | None):
-    sets = draws(n)
+def _write(out: Path, counts, causes, n: int, n_root: int, head: str = "") -> None:
+    """The table as markdown into ``out`` and its numbers as JSON beside it (shards add up)."""
+    out.write_text(head + table(counts, causes, n, n_root))
+    out.with_suffix(".json").write_text(json.dumps(
+        {"n": n, "n_root": n_root, "counts": counts, "causes": causes}))
+
+
+def _run_and_check(n: int, out: Path | None, shard: tuple[int, int] = (0, 1)):
+    """The first ``n`` draws (those of ``shard = (i, k)``: every k-th from the i-th)."""
+    sets = [(i, p, lam0) for i, (p, lam0) in enumerate(draws(n))][shard[0]::shard[1]]
     counts, failures, causes, n_root = campaign(sets, out)
-    text = table(counts, causes, n, n_root)
+    text = table(counts, causes, len(sets), n_root)
     print("\n" + text)
     if out is not None:
-        out.write_text(text)
+        _write(out, counts, causes, len(sets), n_root)
         with open(out.with_suffix(".jsonl"), "w") as fh:
             for f in failures:
                 fh.write(json.dumps(f) + "\n")
@@ -319,4 +328,5 @@ def test_fuzz_ci_slice():
                     reason="set LINEAR_ENGINE_FUZZ=N (e.g. 1000) for the thorough campaign")
 def test_fuzz_campaign():
     n = int(os.environ["LINEAR_ENGINE_FUZZ"])
-    _run_and_check(n, Path(os.environ.get("LINEAR_ENGINE_FUZZ_OUT", "fuzz_table.md")))
+    i, k = (int(v) for v in os.environ.get("LINEAR_ENGINE_FUZZ_SHARD", "0/1").split("/"))
+    _run_and_check(n, Path(os.environ.get("LINEAR_ENGINE_FUZZ_OUT", "fuzz_table.md")), (i, k))
