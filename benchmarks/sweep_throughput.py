@@ -16,12 +16,14 @@ per second, the speed-up, strokes integrated per point, and the largest
 ``|lam_parallel - lam_serial|`` (the warm-start neighbours differ at chunk
 edges, so the two agree to what ``tol`` on ``x_max`` allows, not bitwise).
 
-``--casadi-map`` also times the alternative to processes that the sweep
-module's docstring discusses: ``casadi.Function.map(n, "thread", 2)`` over a
-``rootfinder`` of free-time shooting built from CasADi alone (the library's
-methods call back into Python, which holds the GIL, so they cannot use
-threads), on the same grid, serial map and 2 threads (about 25 s for 1000
-points).
+``--casadi-map`` also times the alternative to the local backend's worker
+processes (``linear_engine.sweeps.backends``): ``casadi.Function.map(n,
+"thread", 2)`` over a ``rootfinder`` of free-time shooting built from CasADi
+alone (the library's methods call back into Python, which holds the GIL, so
+only such a pure-CasADi formulation can use threads; it also gives up the
+choice of method), on the same grid, serial map and 2 threads. Compare its
+points/s with the ``workers=2`` row: that comparison is why sweeps use
+processes.
 
 Target (printed PASS/MISS, never asserted): the whole 1000-point sweep in
 at most 30 s with 2 workers on a 2-core machine.
@@ -41,6 +43,7 @@ import numpy as np
 
 import _common as C
 import linear_engine as le
+from linear_engine.sweeps import backends
 
 TARGET_S = 30.0           # the whole 1000-point sweep, 2 workers
 C_E = 40.0
@@ -73,18 +76,15 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     """Shooting on (lam, T) for every point with one mapped CasADi rootfinder."""
     import casadi as ca
 
-    from linear_engine import model
+    from linear_engine import cvodes, model
     from linear_engine import stroke as sim
+    from linear_engine.solvers.shooting import scaled_ode
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     y = ca.SX.sym("y", 2)
-    x, v = P.x_m * y[0], P.x_m * y[1] / T
-    dyn = ca.vertcat(y[1], T ** 2 * model.force(P, x, v, lam) / (P.m_s * P.x_m))
-    cv = {"abstol": 1e-14, "reltol": 1e-12, "linear_multistep_method": "adams",
-          "nonlinear_solver_iteration": "functional", "disable_internal_warnings": True,
-          "show_eval_warnings": False}
+    dyn = scaled_ode(P, y, lam, T)
     integ = ca.integrator("I", "cvodes", {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn},
-                          0.0, [1.0], cv)
+                          0.0, [1.0], cvodes.options(le.SimOptions()))
     keys = le.EngineParams.keys()
     u, pv, t_g = ca.MX.sym("u", 2), ca.MX.sym("pv", len(keys)), ca.MX.sym("Tg")
     k = dict(zip(keys, ca.vertsplit(pv)))
@@ -100,7 +100,7 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     n = len(pts)
     u0 = np.ones((2, n))
     # Start T from the library's quadrature estimate of the stroke time at lam = 1.
-    par = np.array([[getattr(q, key) for key in keys] + [sim._t_estimate(q, 1.0)]
+    par = np.array([list(q.resolved().values()) + [sim._t_estimate(q, 1.0)]
                     for q in pts]).T
     out = {}
     for name, f in (("serial", rf.map(n, "serial")), (f"thread x{threads}",
@@ -137,8 +137,7 @@ def main(argv=None) -> int:
     n = math.prod(len(v) for v in g.values())
     args.out.mkdir(parents=True, exist_ok=True)
     m = C.machine()
-    sw = sys.modules["linear_engine.sweep"]
-    start_method = sw._mp_context().get_start_method()
+    start_method = backends.mp_context().get_start_method()
     print(f"Sweep throughput: {n} points (q_in {len(g['q_in'])} x x_m {len(g['x_m'])}) on "
           f"paper-eq3 with c_e = {C_E:g} N s/m, newton, tol {C.TOL:g} m; median of {reps}")
     print(C.machine_line(m) + f"; pool start method {start_method}")

@@ -97,3 +97,17 @@ def test_a_bound_whose_stroke_reaches_the_head_counts_as_x_m():
     r = le.solve(p, "scipy")
     assert r.converged, r.message
     assert r.history[0].lam == p.lam_min and r.history[0].x_max == p.x_m
+
+
+def test_kickback_head_and_exponent_and_viscous_friction():
+    # The keys x_mr, n_r (closed form) and c_f (against newton) reach the baseline's
+    # hand-written right-hand side too.
+    eq3 = le.EngineParams.from_preset("paper-eq3")
+    p = eq3.replace(x_mr=0.03, n_r=1.4)
+    r = le.solve(p, "scipy")
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+    x, _ = x_max_scipy(p, 1.2)
+    assert abs(x - reference.x_max(p, 1.2)) <= 1e-12
+    q = eq3.replace(c_f=5.0)
+    r, ref = le.solve(q, "scipy"), le.solve(q, "newton")
+    assert r.converged and ref.converged and abs(r.lam - ref.lam) <= 1e-9

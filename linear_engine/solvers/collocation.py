@@ -69,7 +69,7 @@ import casadi as ca
 import numpy as np
 
 from .. import model, reference
-from ..params import EngineParams, ParameterError
+from ..params import EngineParams, ParameterError, kick_head
 from ..limits import IntegrationError
 from ..results import Cause
 from .base import Outcome, Problem, check_int, record
@@ -274,7 +274,7 @@ def _transcription(n_mesh: int, degree: int, scheme: str, max_iter: int) -> _Tra
 
 def _bounds(tr: _Transcription, p: EngineParams, T_ref: float):
     xlo = (p.x0 - _X_MARGIN * (p.x0 + p.x_m)) / p.x_m
-    xhi = (p.x_s + _X_MARGIN * (p.x_m - p.x_s)) / p.x_m
+    xhi = (p.x_s + _X_MARGIN * (kick_head(p) - p.x_s)) / p.x_m
     zlo = np.tile([xlo, 0.0], tr.n_free)
     zhi = np.tile([xhi, np.inf], tr.n_free)
     lbw = np.concatenate([[p.lam_min, 1.0 / _T_RANGE], zlo])
@@ -290,7 +290,7 @@ def _solve(tr: _Transcription, p: EngineParams, edges: np.ndarray, lam: float, T
     w0 = np.concatenate([[lam, 1.0], z])
     w0 = np.minimum(np.maximum(w0, lbw), ubw)
     tr.recorder.lams = []
-    pv = list(p.to_dict().values()) + [T_ref] + list(np.diff(edges))
+    pv = list(p.resolved().values()) + [T_ref] + list(np.diff(edges))
     sol = tr.solver(x0=w0, p=pv, lbx=lbw, ubx=ubw, lbg=0, ubg=0)
     st = tr.solver.stats()
     w = np.array(sol["x"]).ravel()
@@ -393,7 +393,7 @@ def _graded(prob: Problem, n: int) -> np.ndarray:
     lam, T, xs, vs, _ = _first_guess(prob, tau)
     x, v = p.x_m * xs, p.x_m * vs / T
     acc = np.abs(T ** 2 * reference.force(p, x, lam, v) / (p.m_s * p.x_m))
-    gap = np.maximum(1.0 - np.abs(xs), 1e-12)
+    gap = np.maximum(np.minimum(kick_head(p) / p.x_m - xs, 1.0 + xs), 1e-12)
     m = np.sqrt(acc / gap)
     if not np.all(np.isfinite(m)) or not m.max() > 0:
         return np.linspace(0.0, 1.0, n + 1)
