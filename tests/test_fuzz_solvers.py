@@ -36,7 +36,7 @@ counted apart: issue 11 item 1); at most 1% for shooting and collocation.
 
 CI runs ``N_CI`` sets. ``LINEAR_ENGINE_FUZZ=N`` runs N sets instead and
 writes the table (its numbers as ``.json``, one JSON line per failure as
-``.jsonl``) to ``LINEAR_ENGINE_FUZZ_OUT`` (default ``fuzz_table.md`` in the
+``.jsonl``) to ``LINEAR_ENGINE_FUZZ_OUT`` (default ``fuzz_table.txt`` in the
 current folder); ``LINEAR_ENGINE_FUZZ_SHARD=i/k`` runs every k-th of those
 sets from the i-th (k processes; the JSON counts add up).
 """
@@ -350,4 +350,4 @@ def test_fuzz_ci_slice():
 def test_fuzz_campaign():
     n = int(os.environ["LINEAR_ENGINE_FUZZ"])
     i, k = (int(v) for v in os.environ.get("LINEAR_ENGINE_FUZZ_SHARD", "0/1").split("/"))
-    _run_and_check(n, Path(os.environ.get("LINEAR_ENGINE_FUZZ_OUT", "fuzz_table.md")), (i, k))
+    _run_and_check(n, Path(os.environ.get("LINEAR_ENGINE_FUZZ_OUT", "fuzz_table.txt")), (i, k))
