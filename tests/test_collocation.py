@@ -31,7 +31,7 @@ CASES = {
 
 
 def _lam(p, **options):
-    """lam on one mesh; uniform unless asked (the orders and the symmetry are uniform-mesh facts)."""
+    """lam on one mesh, uniform unless asked (orders and symmetry are uniform-mesh facts)."""
     options.setdefault("mesh", "uniform")
     return le.solve(p, "collocation", 1.0, tol=1.0, estimate_error=False, **options).lam
 

@@ -237,7 +237,8 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
                 col = "nc_no_root"
             counts[m][col] += 1
         if out is not None and (k + 1) % 25 == 0:
-            _write(out, counts, causes, k + 1, n_root, f"(partial: {k + 1} of {len(sets)} sets)\n\n")
+            _write(out, counts, causes, k + 1, n_root,
+                   f"(partial: {k + 1} of {len(sets)} sets)\n\n")
     return counts, failures, causes, n_root
 
 
@@ -251,7 +252,8 @@ def table(counts, causes, n: int, n_root: int) -> str:
                      f" | {c['nc_root'] + c['nc_root_tol_recheck']} | {c['nc_root_tol_recheck']}"
                      f" | {c['nc_no_root']} | {c['exception']} |")
     lines.append("")
-    lines.append(f"{n} sets ({n_root} with a root in bounds), seed {SEED}, tol {TOL:g} m. Causes of 'not converged, root in bounds':")
+    lines.append(f"{n} sets ({n_root} with a root in bounds), seed {SEED}, tol {TOL:g} m. "
+                 "Causes of 'not converged, root in bounds':")
     for m in METHODS:
         if causes[m]:
             lines.append(f"- {m}: " + ", ".join(f"{k} x{v}" for k, v in causes[m].most_common()))

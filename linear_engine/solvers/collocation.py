@@ -46,7 +46,8 @@ and ``f_f = c_e = 0`` (both presets, paper-eq3 *and* paper-bdc: ``p_l_at``
 does not matter) the net force at ``lam*`` is odd in ``x``, ``lam*^2`` is
 the ratio of the ``(x_m + x)^-n`` and ``(x_m - x)^-n`` coefficients, and the
 stroke is point-symmetric in time; any time-symmetric scheme (Gauss-Legendre)
-reproduces it exactly on every uniform (time-symmetric) mesh. Radau IIA is not time-symmetric: it has
+reproduces it exactly on every uniform (time-symmetric) mesh. Radau IIA is
+not time-symmetric: it has
 its honest ``n_mesh^-(2 degree - 1)`` error there too. That is one reason it
 is the default (the others: its last node is the end of the interval, so
 ``v(T) = 0`` is imposed where the ODE is collocated; it is the usual choice
@@ -370,7 +371,7 @@ def _split(edges: np.ndarray) -> np.ndarray:
 
 
 def order(scheme: str, degree: int) -> int:
-    """The order in ``1/n_mesh`` of ``lam`` on a mesh: ``2 degree - 1`` (Radau), ``2 degree`` (Legendre)."""
+    """The order of ``lam`` in ``1/n_mesh``: ``2 degree - 1`` (Radau), ``2 degree`` (Legendre)."""
     return 2 * degree - 1 if scheme == "radau" else 2 * degree
 
 

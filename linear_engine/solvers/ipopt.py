@@ -17,19 +17,14 @@ quadratically near the root, and ``constr_viol_tol`` is exactly the
 re-check's ``|x_max - x_s| <= tol``. The least-squares form
 ``min ((x_max - x_s)/x_s)^2`` leans on the L-BFGS Hessian instead (secant-
 like at best), its stopping test is on the gradient ``2 r r'`` (so on ``|r|``
-only through ``r'``), and a zero slope counts as success there.
-Measured at tol 1e-12 m, strokes (n_sim) / wall time:
+only through ``r'``), and a zero slope counts as success there; it also
+took more strokes (measured: ``benchmarks/README.md``), and on the flat
+branch it returned ``Solve_Succeeded`` at a useless stationary point where
+feasibility fails honestly. Hence feasibility.
 
-    start               feasibility       least squares
-    eq3, lam0 = 1       4 / 12.5 ms       6 / 16.9 ms
-    eq3, lam0 = 2       5 / 14.3 ms       9 / 24.0 ms
-    bdc, lam0 = 1       6 / 14.9 ms      11 / 25.1 ms
-    bdc, lam0 = 2       5 / 12.0 ms       7 / 15.5 ms
-    lam0 = 0.5, 3.5     4-18 strokes      8-42 strokes   (eq3, bdc, x0 = 0, non-symmetric)
-
-and on the flat branch (before the start was moved off it, see
-:func:`flat_branch_start`) least squares returned ``Solve_Succeeded`` at a
-useless stationary point, feasibility an honest failure. Hence feasibility.
+The upper bound is ``min(lam_max, lam_f)`` (:func:`_upper_bound`): no root
+lies on the flat branch beyond ``lam_f``, and its zero slope would leave
+IPOPT without a direction.
 """
 from __future__ import annotations
 

@@ -45,7 +45,8 @@ _EPS = float(np.finfo(float).eps)
 
 
 def _scales(p: EngineParams, f0: float) -> tuple[float, float]:
-    """Free-flight time (s) over the gap to the right head under ``F(x0)``, and a velocity scale (m/s)."""
+    """Free-flight time (s) over the gap to the kickback head under ``F(x0)``, and a
+    velocity scale (m/s)."""
     gap = kick_head(p) - p.x0
     t_ff = math.sqrt(2.0 * p.m_s * gap / f0)
     return t_ff, gap / t_ff

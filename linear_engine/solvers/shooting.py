@@ -208,7 +208,7 @@ def _newton(prob: Problem, sh: _Shooter, u: np.ndarray, abstol: float,
         except np.linalg.LinAlgError:
             d = np.full(2, math.nan)
         if not np.all(np.isfinite(d)):
-            return u, it, f"singular shooting Jacobian at lam = {u[0]!r}"
+            return u, it, f"singular shooting Jacobian at lam = {float(u[0])!r}"
         norm = float(np.linalg.norm(r))
         cand = u + d
         cand[0] = min(max(cand[0], lo), hi)
@@ -227,11 +227,11 @@ def _newton(prob: Problem, sh: _Shooter, u: np.ndarray, abstol: float,
         elif not (ok and np.linalg.norm(rc) <= (1 - 1e-4) * norm):
             cand = _restart(prob, sh, u[0], cand[0] - u[0], norm)
             if cand is None:
-                return u, it, (f"no step from lam = {u[0]!r} brought the stroke nearer x_s "
+                return u, it, (f"no step from lam = {float(u[0])!r} brought the stroke nearer x_s "
                                f"(|x(T) - x_s| = {abs(r[0]) * p.x_s:.3g} m)")
             rc, Jc = sh(cand)
             if not np.all(np.isfinite(rc)):
-                return u, it, f"the shooting integration failed at lam = {cand[0]!r}"
+                return u, it, f"the shooting integration failed at lam = {float(cand[0])!r}"
         u, r, J = cand, rc, Jc
     return u, max_iter, (f"max_iter = {max_iter} reached with |x(T) - x_s| = "
                          f"{abs(r[0]) * p.x_s:.3g} m")
@@ -254,7 +254,8 @@ def _restart(prob: Problem, sh: _Shooter, lam: float, step: float, norm: float):
     return None
 
 
-def _casadi(sh: _Shooter, u0, abstol: float, opts: Options) -> tuple[np.ndarray, int, str | None, dict]:
+def _casadi(sh: _Shooter, u0, abstol: float, opts: Options
+            ) -> tuple[np.ndarray, int, str | None, dict]:
     """CasADi's rootfinder on the same residual: ``(u, iterations, failure, info)``."""
     res = Differentiable("shoot_r", lambda u: sh(u)[0], lambda u: sh(u)[1], 2, 2, ("u", "R"))
     u = ca.MX.sym("u", 2)
