@@ -47,7 +47,8 @@ from ..stroke import SimOptions
 from ..xmax import Differentiable
 from .base import Outcome, Problem, check_int, flat_branch_start, record
 
-__all__ = ["Options", "run", "scaled_ode", "rootfinder_options", "check_rootfinder"]
+__all__ = ["Options", "run", "scaled_ode", "RootfinderOptions", "rootfinder_options",
+           "check_rootfinder"]
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
@@ -61,7 +62,21 @@ _LOCAL = 1e3
 
 
 @dataclasses.dataclass(frozen=True)
-class Options:
+class RootfinderOptions:
+    """The options of a Newton iteration of its own with CasADi's ``rootfinder`` as
+    the alternative (shooting's and newton's; their ``Options`` document them)."""
+
+    max_iter: int = 50
+    backend: str = "own"
+    plugin: str = "newton"
+
+    def __post_init__(self):
+        check_int("max_iter", self.max_iter)
+        check_rootfinder(self.backend, self.plugin)
+
+
+@dataclasses.dataclass(frozen=True)
+class Options(RootfinderOptions):
     """Options of the shooting method.
 
     Attributes
@@ -72,16 +87,8 @@ class Options:
         ``own``: the safeguarded Newton here (``lam`` kept in its bounds).
         ``casadi``: ``casadi.rootfinder``, without bounds.
     plugin : {"newton", "kinsol"}
-        The rootfinder plugin when ``backend="casadi"`` (kinsol with its line search).
+        With ``backend="casadi"``: its plugin (kinsol with its line search).
     """
-
-    max_iter: int = 50
-    backend: str = "own"
-    plugin: str = "newton"
-
-    def __post_init__(self):
-        check_int("max_iter", self.max_iter)
-        check_rootfinder(self.backend, self.plugin)
 
 
 def check_rootfinder(backend: str, plugin: str) -> None:
