@@ -29,10 +29,13 @@ reference (``x_max`` falls with ``lam``).
 
 Table, per method: converged and correct (``|x_max(lam) - x_s| <= 10 tol`` by
 the reference), converged and wrong, not converged with a root in bounds
-(split by cause), not converged without one, exceptions. Targets: no wrong
-answer; no failure with a root in bounds for newton, heuristic, ipopt and
-scipy (newton's and the heuristic's failures of the tolerance re-check are
-counted apart: issue 11 item 1); at most 1% for shooting and collocation.
+(split by cause), not converged without one, exceptions. Of the failures with
+a root in bounds two kinds are counted apart: newton's and the heuristic's
+failures of the tolerance re-check (issue 11 item 1), and those where the
+re-check's own stroke at the returned ``lam`` is off by more than tol by the
+reference (tol finer than the integrator resolves there: honest). Targets:
+no wrong answer; no other failure with a root in bounds for newton,
+heuristic, ipopt and scipy; at most 1% for shooting and collocation.
 
 CI runs ``N_CI`` sets. ``LINEAR_ENGINE_FUZZ=N`` runs N sets instead and
 writes the table (its numbers as ``.json``, one JSON line per failure as
@@ -65,7 +68,8 @@ WRONG = 10 * TOL
 METHODS = ("newton", "heuristic", "ipopt", "shooting", "collocation", "scipy")
 #: Methods that must never fail with a root in bounds, and those allowed 1%.
 STRICT, LENIENT = ("newton", "heuristic", "ipopt", "scipy"), ("shooting", "collocation")
-COLUMNS = ("correct", "wrong", "nc_root", "nc_root_tol_recheck", "nc_no_root", "exception")
+COLUMNS = ("correct", "wrong", "nc_root", "nc_root_tol_recheck", "nc_root_unresolvable",
+           "nc_no_root", "exception")
 
 
 # -- the distribution --------------------------------------------------------------------
@@ -203,6 +207,18 @@ def _tol_recheck(r) -> bool:
         "when its tolerances tighten 10x" in r.message
 
 
+def unresolvable(p: le.EngineParams, lam: float) -> bool:
+    """Whether the re-check's own stroke at ``lam`` is off by more than tol by the reference:
+    then tol is finer than the integrator resolves there, an honest failure (issue 11)."""
+    if not (math.isfinite(lam) and p.lam_min <= lam <= p.lam_max):
+        return False
+    try:
+        x = le.simulate(p, lam).x_max
+    except (le.IntegrationError, le.ParameterError):
+        return False
+    return abs(x - ref_x_max(p, lam)) > TOL
+
+
 def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
     """Counts per method and column, the failures (dicts), the causes of nc_root, and
     how many sets have a root in bounds. With ``out``, the table so far is
@@ -229,7 +245,7 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
                     failures.append({**row, "column": col, "lam": r.lam, "ref_error": err})
             elif has_root:
                 col = "nc_root_tol_recheck" if m in ("newton", "heuristic") and _tol_recheck(r) \
-                    else "nc_root"
+                    else "nc_root_unresolvable" if unresolvable(p, r.lam) else "nc_root"
                 causes[m][cause_of(r)] += 1
                 failures.append({**row, "column": col, "lam": r.lam, "cause": cause_of(r),
                                  "message": r.message})
@@ -244,13 +260,14 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
 
 def table(counts, causes, n: int, n_root: int) -> str:
     head = ("| method | converged, correct | converged, wrong | not converged, root in bounds "
-            "| of which: tol re-check (item 1) | not converged, no root | exception |")
-    lines = [head, "|" + "---|" * 7]
+            "| of which: tol re-check (item 1) | of which: integrator error > tol "
+            "| not converged, no root | exception |")
+    lines = [head, "|" + "---|" * 8]
     for m in METHODS:
         c = counts[m]
-        lines.append(f"| {m} | " + " | ".join(str(c[k]) for k in COLUMNS[:2]) +
-                     f" | {c['nc_root'] + c['nc_root_tol_recheck']} | {c['nc_root_tol_recheck']}"
-                     f" | {c['nc_no_root']} | {c['exception']} |")
+        nc = c["nc_root"] + c["nc_root_tol_recheck"] + c["nc_root_unresolvable"]
+        lines.append(f"| {m} | {c['correct']} | {c['wrong']} | {nc} | {c['nc_root_tol_recheck']}"
+                     f" | {c['nc_root_unresolvable']} | {c['nc_no_root']} | {c['exception']} |")
     lines.append("")
     lines.append(f"{n} sets ({n_root} with a root in bounds), seed {SEED}, tol {TOL:g} m. "
                  "Causes of 'not converged, root in bounds':")
@@ -268,7 +285,7 @@ def check_targets(counts, n_root: int) -> list[str]:
             bad.append(f"{m}: {c['wrong']} wrong, {c['exception']} exceptions")
         if m in STRICT and c["nc_root"]:
             bad.append(f"{m}: {c['nc_root']} not converged with a root in bounds")
-        if m in LENIENT and c["nc_root"] + c["nc_root_tol_recheck"] > 0.01 * n_root:
+        if m in LENIENT and c["nc_root"] > 0.01 * n_root:
             bad.append(f"{m}: {c['nc_root']} of {n_root} not converged with a root in bounds")
     return bad
 
@@ -341,7 +358,7 @@ def test_fuzz_ci_slice():
     print("\n" + table(counts, causes, N_CI, n_root))
     for m in METHODS:
         assert counts[m]["wrong"] == counts[m]["exception"] == 0, \
-            (m, [f for f in failures if f["method"] == m and f["column"] != "nc_root"])
+            (m, [f for f in failures if f["method"] == m and f["column"] in ("wrong", "exception")])
     seen = {(f["set"], f["method"]): f["cause"] for f in failures
             if f["column"].startswith("nc_root")}
     assert seen == KNOWN, {k: v for k, v in seen.items() if KNOWN.get(k) != v}
