@@ -144,14 +144,12 @@ def x_max_ivp(p: le.EngineParams, lam: float) -> float:
     if f0 <= 0:
         return p.x0
     x_head = xm * (1 - HEAD_GAP)
-
-    class Head(Exception):
-        pass
+    lo, hi = -xm * (1 - 1e-15), xm * (1 - 1e-15)
 
     def rhs(t, z):
-        if z[0] >= x_head:
-            raise Head
-        return (z[1], force(z[0], z[1]) / p.m_s)
+        # A trial stage beyond a head (of a step DOP853 then rejects) is
+        # evaluated just inside it: only accepted steps tell where the piston is.
+        return (z[1], force(min(max(z[0], lo), hi), z[1]) / p.m_s)
 
     def turn(t, z):
         return z[1]
@@ -160,10 +158,9 @@ def x_max_ivp(p: le.EngineParams, lam: float) -> float:
     v_sc = (xm - p.x0) / t_ff
     t0, z0, horizon = 0.0, [p.x0, 0.0], 4 * t_ff
     for _ in range(40):
-        try:
-            sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=1e-13,
-                            atol=(1e-16 * xm, 1e-16 * v_sc), events=turn)
-        except Head:
+        sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=1e-13,
+                        atol=(1e-16 * xm, 1e-16 * v_sc), events=turn)
+        if np.max(sol.y[0]) >= x_head:
             return xm
         if sol.status == 1:
             x = float(sol.y_events[0][0][0])
@@ -303,7 +300,9 @@ def test_the_draws_are_valid_and_reproducible():
 def test_the_ivp_reference_meets_the_closed_form():
     """The loaded sets' reference, on the unloaded sets (where the closed form holds)."""
     checked = 0
-    for p, lam0 in draws(12):
+    # draws(162)[161] turns 3.7% of x_m short of the head: a trial stage beyond
+    # the head once made this reference report a stroke into it.
+    for p, lam0 in draws(12) + draws(162)[161:]:
         q = p.replace(c_e=0.0)
         for lam in (q.lam_min, lam0, q.lam_max):
             x_cf = ref_x_max(q, lam)
