@@ -7,19 +7,35 @@ The public API lives here::
     s = le.simulate(p, lam=1.04)
     r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
+    c = le.solve_cycle(p, free="c_e")          # the periodic cycle: lam and c_e
 """
-from . import reference
-from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import Iterate, SolveResult
+from . import collection, reference
+from .comparison import Comparison, compare
+from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
+from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 from .limits import IntegrationError
-from .stroke import SimOptions, SimResult, simulate
+from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
+from .results import Cause, Iterate, SolveResult
 from .solvers import METHODS, options_of, solve
+from .stroke import SimOptions, SimResult, simulate
 from .sweeps import SweepTable, parse_grid, read_sweep, sweep
 from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
 
-__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET", "simulate",
-           "SimOptions", "SimResult", "IntegrationError", "solve", "METHODS", "options_of",
-           "SolveResult", "Iterate", "xmax_function", "XmaxEvaluator", "reference",
-           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array"]
+__all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
+           "simulate", "SimOptions", "SimResult", "IntegrationError",
+           "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate",
+           "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
+           "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
+           "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
+           "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS"]
 __version__ = "0.1.0"
+from .sensitivities import Sensitivity, sensitivity
+
+__all__ += ["sensitivity", "Sensitivity"]
+from .optimization import OptimizationResult, optimize
+
+__all__ += ["optimize", "OptimizationResult"]
+from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
+
+__all__ += ["optimal_load", "OptimalLoadResult", "load_gain_curve"]

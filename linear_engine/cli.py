@@ -15,12 +15,11 @@ import json
 import math
 import os
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any, Callable, NoReturn, Sequence
 
-from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
-from .results import jsonable
+from .io import FORMATS, check_folder, jsonable
+from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError, read_toml
 from .sweeps.store import one_line as _one_line
 
 __all__ = ["main", "build_parser", "load_params", "parse_set_items"]
@@ -81,8 +80,8 @@ def build_parser() -> argparse.ArgumentParser:
     format_arg(sp, "format of --plot (default: from the suffix of FILE, else png)", None)
     sp.set_defaults(func=cmd_simulate)
 
-    def solver_args(sp, lam0_help):
-        sp.add_argument("--lam0", default="1.0", metavar="L", help=lam0_help)
+    def solver_args(sp, lam0_help, lam0_default=None):
+        sp.add_argument("--lam0", default=lam0_default, metavar="L", help=lam0_help)
         sp.add_argument("--tol", default=None, metavar="T",
                         help="tolerance on |x_max - x_s|, m (default 1e-12)")
 
@@ -90,7 +89,8 @@ def build_parser() -> argparse.ArgumentParser:
                         description="Find the bore scale lam whose stroke turns at x_s.")
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
-    solver_args(sp, "start value of lam (default 1.0)")
+    solver_args(sp, "start value of lam (default 1.0, or the nearer of lam_min, lam_max "
+                    "when 1.0 lies outside them)")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable), "
                                               "e.g. max_iter=20, s0=0.25, n_mesh=80")
@@ -99,10 +99,15 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("compare", parents=[common], help="every method side by side",
                         description="Run every method from the same lam0 and tabulate them "
                                     "with the closed-form reference.")
-    solver_args(sp, "start value of lam for every method (default 1.0)")
+    solver_args(sp, "start value of lam for every method (default as for solve)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
+    # -- compare --collection (solver study; see _cmd_compare_collection) --
+    sp.add_argument("--collection", nargs="?", const="all", metavar="TAG",
+                    help="every method over the solver-study collection (or its cases with "
+                         "TAG); --plot DIR writes the performance and data profiles")
+    # -- end compare --collection --
     sp.set_defaults(func=cmd_compare)
 
     sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
@@ -116,7 +121,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--method", default="newton", metavar="M",
                     help="one of " + ", ".join(_methods()) + " (default newton)")
     solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
-                    "start from a neighbour's lam)")
+                    "start from a neighbour's lam)", "1.0")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable)")
     sp.add_argument("--out", required=True, metavar="FILE.csv",
@@ -148,12 +153,15 @@ def build_parser() -> argparse.ArgumentParser:
                     help="output folder (created if missing; must be writable)")
     format_arg(sp, "figure format (default png)")
     sp.set_defaults(func=cmd_reproduce)
+    _cycle_parser(sub, common)
+    _sensitivity_parser(sub, common)
+    _optimize_parser(sub, common)
+    _optimal_load_parser(sub, common)
     return parser
 
 
 def format_arg(sp, help_text, default="png"):
     """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
-    from .plotting import FORMATS
     sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
 
 
@@ -179,22 +187,22 @@ def split_item(flag: str, item: str, example: str) -> tuple[str, str]:
     return key.strip(), text.strip()
 
 
-def parse_set_items(items: Sequence[str]) -> dict[str, float]:
+def parse_set_items(items: Sequence[str]) -> dict[str, Any]:
     """``["KEY=VALUE", ...]`` -> ``{KEY: float(VALUE)}``; later items win.
+
+    The value of a key that is not a parameter stays text: the library's
+    check of the keys (``EngineParams.replace``) names it with the valid ones.
 
     Raises
     ------
     ParameterError
-        On an item without ``=`` or without a key, an unknown key (the message
-        lists the valid ones) or a value that is not a number.
+        On an item without ``=`` or without a key, or a value that is not a number.
     """
     valid = EngineParams.keys()
-    out: dict[str, float] = {}
+    out: dict[str, Any] = {}
     for item in items:
         key, text = split_item("--set", item, "x_m=0.03")
-        if key not in valid:
-            raise ParameterError(key, text, f"unknown key; valid keys: {', '.join(valid)}")
-        out[key] = parse_float(key, text)
+        out[key] = parse_float(key, text) if key in valid else text
     return out
 
 
@@ -203,38 +211,41 @@ def load_params(args: argparse.Namespace) -> EngineParams:
 
     All ``--set`` items are applied in one ``replace``, so the rules see the
     final set (``--set x_s=0.03 --set x_m=0.04`` works in either order).
+    Where each key that was not set comes from (the preset, the file) is kept
+    in ``args.origins`` for :func:`main`'s error line.
     """
+    changes = parse_set_items(args.set_items)
+    args.origins = {k: f"the preset {args.preset}" for k in EngineParams.keys()}
     p = EngineParams.from_preset(args.preset)
     if args.params is not None:
-        p = EngineParams.from_toml(args.params, base=p)
-    changes = parse_set_items(args.set_items)
+        items = read_toml(args.params)
+        args.origins.update((k, f"the file {args.params}") for k in items)
+        for k in changes:
+            args.origins.pop(k, None)
+        p = EngineParams.from_dict(items, base=p)
+    for k in changes:
+        args.origins.pop(k, None)
     return p.replace(**changes) if changes else p
 
 
+def _with_origin(exc: ParameterError, args: argparse.Namespace) -> str:
+    """The library's error, plus where its value came from when the user did not type it."""
+    origin = getattr(args, "origins", {}).get(exc.key)
+    if origin is None:
+        return str(exc)
+    return (f"{exc} ({exc.key} = {exc.value!r} came from {origin}, not from the command "
+            f"line: set it with --set {exc.key}=VALUE)")
+
+
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
-    """``folder``, created if missing, after checking that a file can be written in it.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``key`` and ``value`` (default: the folder) when the folder
-        cannot be made or written in.
-    """
-    path = Path(folder)
-    where = "" if value is None else f"its folder {str(path)!r} "
-
-    def bad(reason):
-        return ParameterError(key, str(path) if value is None else value,
-                              f"{where}must be a writable folder ({reason})")
-    if path.exists() and not path.is_dir():
-        raise bad("it is a file")
+    """:func:`linear_engine.io.check_folder`, then the folder is created (for writers that
+    do not make it)."""
+    path = check_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=".linear-engine-probe-", dir=path)
-        os.close(fd)
-        os.unlink(probe)
     except OSError as exc:
-        raise bad(exc.strerror or type(exc).__name__) from None
+        raise ParameterError(key, str(folder) if value is None else value,
+                             f"must be a writable folder ({exc.strerror or exc})") from None
     return path
 
 
@@ -259,21 +270,21 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     lam = parse_float("lam", args.lam, "must be a finite number > 0")
-    if not math.isfinite(lam) or lam <= 0:
-        raise ParameterError("lam", lam, "must be a finite number > 0")
     plot_file = None
     if args.plot is not None:
-        from .plotting import figure_path
-        plot_file, fmt = figure_path(args.plot, args.fmt)
-        if plot_file.is_dir():
-            raise ParameterError("--plot", args.plot, "must be a file name, not a folder")
-        writable_folder("--plot", plot_file.parent, args.plot)
+        from .io import figure_path
+        try:
+            plot_file, fmt = figure_path(args.plot, args.fmt)
+        except ParameterError as exc:      # the library's rule, under the option's name
+            raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
+                                 exc.value, exc.rule) from None
+        check_folder("--plot", plot_file.parent, args.plot)
     elif args.fmt is not None:
         raise ParameterError("--format", args.fmt, "needs --plot FILE")
     s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
-        plot_file = stroke_figure(p, s, plot_file, fmt)
+        plot_file = stroke_figure(s, p, plot_file, fmt)
     if args.json:
         doc = s.to_dict()
         if plot_file is not None:
@@ -311,9 +322,11 @@ def sim_options(args: argparse.Namespace):
         raise ParameterError("--sim", " ".join(args.sim_items), str(exc)) from None
 
 
-def _solver_inputs(args) -> tuple[float, float | None]:
-    lam0 = parse_float("lam0", args.lam0, "must be a finite number > 0")
-    tol = None if args.tol is None else parse_float("tol", args.tol, "must be a finite number > 0")
+def _solver_inputs(args) -> tuple[float | None, float | None]:
+    """``--lam0`` and ``--tol`` as numbers (None where not given: the library's defaults)."""
+    rule = "must be a finite number > 0"
+    lam0 = None if args.lam0 is None else parse_float("lam0", args.lam0, rule)
+    tol = None if args.tol is None else parse_float("tol", args.tol, rule)
     return lam0, tol
 
 
@@ -338,6 +351,7 @@ def _parse_options(items: Sequence[str]) -> dict[str, Any]:
 
 def _solve_rows(r, p: EngineParams) -> list[tuple[str, str]]:
     rows = [("method", r.method), ("converged", "yes" if r.converged else "NO"),
+            ("cause", r.cause.value),
             ("lam", f"{r.lam:.12g}"),
             ("kickback bore", f"{r.lam * p.b_l * 1e3:.6g} mm (b_r = lam * b_l)"),
             ("x_max", f"{r.x_max:.12g} m"),
@@ -371,9 +385,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .comparison import PAPER_LAM, compare
     from .solvers import DEFAULT_TOL
 
+    if getattr(args, "collection", None) is not None:      # compare --collection
+        return _cmd_compare_collection(args)
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -387,15 +403,15 @@ def cmd_compare(args: argparse.Namespace) -> int:
         print_json(doc, p)
         return EXIT_OK if c.all_converged else EXIT_FAILED
     ref = c.lam_ref
-    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {lam0:g}, "
+    print(f"preset {args.preset}: lam with x_max(lam) = x_s = {p.x_s} m, from lam0 = {c.lam0:g}, "
           f"tol = {c.tol:g} m")
     head = ("method", "lam", "|lam - lam*|", "|x_max - x_s| m", "iter", "n_sim", "time ms",
-            "converged")
+            "cause")
     rows = [head]
     for r in c.results:
         err = f"{abs(r.lam - ref):.1e}" if math.isfinite(ref) and math.isfinite(r.lam) else "-"
         rows.append((r.method, f"{r.lam:.12f}", err, f"{abs(r.residual):.1e}", str(r.iterations),
-                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", "yes" if r.converged else "NO"))
+                     str(r.n_sim), f"{r.time_s * 1e3:.1f}", r.cause.value))
     widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
     for row in rows:
         print("  ".join(cell.rjust(w) if i else cell.ljust(w)
@@ -413,11 +429,51 @@ def cmd_compare(args: argparse.Namespace) -> int:
     return EXIT_OK if c.all_converged else EXIT_FAILED
 
 
+# -- compare --collection (solver study) ---------------------------------------
+def _cmd_compare_collection(args: argparse.Namespace) -> int:
+    """``linear-engine compare --collection [TAG]``: every method over the collection.
+
+    Exit 0 when the study ran (failures are its results, in the table), 2 on bad input.
+    """
+    from . import collection
+    from .solvers import DEFAULT_TOL
+    from .study import run_study
+
+    if args.params or args.set_items or args.sim_items:
+        raise ParameterError("--collection", args.collection, "does not combine with "
+                             "--params, --set or --sim (every case carries its parameters)")
+    lam0, tol = _solver_inputs(args)
+    lam0 = 1.0 if lam0 is None else lam0          # the study starts every case there (clipped)
+    tag = None if args.collection == "all" else args.collection
+    cases = collection.cases(tag)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    res = run_study(cases, tol=DEFAULT_TOL if tol is None else tol, lam0=lam0,
+                    progress=not args.json)
+    plots = []
+    if plot_dir is not None:
+        from .plotting import profile_figures
+        plots = profile_figures(res, plot_dir, args.fmt)
+    if args.json:
+        doc = res.to_dict()
+        doc["tag"], doc["lam0"] = tag, lam0
+        doc["plots"] = [str(f) for f in plots]
+        print(json.dumps(jsonable(doc), allow_nan=False))
+        return EXIT_OK
+    print(f"{len(cases)} cases{f' tagged {tag}' if tag else ''}, lam0 = {lam0:g}, "
+          f"tol = {res.tol:g} m; solved = converged and |x_max - x_s| <= 10 tol by the "
+          "reference; strokes and ms are medians over the solved cases")
+    print(res.table())
+    for f in plots:
+        print(f"figure: {f}")
+    return EXIT_OK
+# -- end compare --collection --
+
+
 def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = writable_folder("--out", args.out)
+    out = check_folder("--out", args.out)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -460,7 +516,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     from .solvers import DEFAULT_TOL
     from .sweeps import parse_grid, read_sweep, sweep
-    from .sweeps.store import check_folder
 
     p = load_params(args)
     grid = parse_grid(args.grid)
@@ -545,6 +600,354 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     return code
 
 
+# -- cycle ------------------------------------------------------------------------
+def _cycle_parser(sub, common) -> None:
+    """The ``cycle`` subcommand's options."""
+    sp = sub.add_parser("cycle", parents=[common], help="the periodic cycle (power + return stroke)",
+                        description="Design: lam and one free key (default c_e) whose periodic "
+                                    "cycle turns at x_L and x_R. With --operating-point: where "
+                                    "the engine settles at a given lam (unknown x_L).")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the design's second unknown (default c_e)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="left turning point, m (default -x_s; the start with --operating-point)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="right turning point, m (default +x_s)")
+    sp.add_argument("--lam0", default=None, metavar="L",
+                    help="start of lam (default: from the strokes' energy balances)")
+    sp.add_argument("--start", default=None, metavar="V",
+                    help="start of the free key (default its value, or an estimate where 0)")
+    sp.add_argument("--operating-point", action="store_true",
+                    help="find the operating point at --lam instead of a design")
+    sp.add_argument("--lam", default=None, metavar="L", help="bore scale (--operating-point)")
+    sp.add_argument("--method", default="newton", metavar="M",
+                    help="newton, ipopt, shooting or scipy; march too with --operating-point "
+                         "(default newton)")
+    sp.add_argument("--tol", default=None, metavar="T",
+                    help="tolerance on the turning points, m (default 1e-12)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/cycle.<format>: x(t), v(t), phase portrait, p-V")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_cycle)
+
+
+def _cycle_rows(r, p: EngineParams) -> list[tuple[str, str]]:
+    rows = [("problem", r.problem), ("method", r.method),
+            ("converged", "yes" if r.converged else f"NO ({r.cause})"),
+            ("lam", f"{r.lam:.12g}")]
+    if r.free:
+        rows.append((r.free, f"{r.free_value:.12g}"))
+    rows += [("x_L, x_R", f"{r.x_l:.9g} m, {r.x_r:.9g} m"),
+             ("residual", ", ".join(f"{x:.3g}" for x in r.residual) + f" m (tol {r.tol:g} m)"),
+             ("iterations", str(r.iterations)), ("n_sim", f"{r.n_sim} cycles"),
+             ("time", f"{r.time_s * 1e3:.1f} ms")]
+    if math.isfinite(r.frequency):
+        rows += [("t_power, t_return", f"{r.t_power * 1e3:.6g} ms, {r.t_return * 1e3:.6g} ms"),
+                 ("frequency", f"{r.frequency:.6g} Hz"),
+                 ("energy_out", f"{r.energy_out:.6g} J per cycle"),
+                 ("power", f"{r.power:.6g} W"), ("efficiency", f"{r.efficiency:.6g} (E_e / q_in)"),
+                 ("friction losses", f"{r.friction_losses:.6g} J per cycle"),
+                 ("v_peak (power, return)", f"{r.v_peak_power:.6g}, {r.v_peak_return:.6g} m/s"),
+                 ("p_peak_l, p_peak_r", f"{r.p_peak_l:.6g} Pa, {r.p_peak_r:.6g} Pa"),
+                 ("compression ratios", f"{r.compression_ratio_l:.6g} (combustion), "
+                                        f"{r.compression_ratio_r:.6g} (kickback)"),
+                 ("mu", f"{r.mu:.9g} ({'stable' if r.stable else 'UNSTABLE'}: |mu| "
+                        f"{'<' if r.stable else '>='} 1)")]
+    return rows + [("message", r.message)]
+
+
+def cmd_cycle(args: argparse.Namespace) -> int:
+    """``linear-engine cycle``: the design problem, or ``--operating-point --lam L``."""
+    from .cycle_solvers import DEFAULT_CYCLE_TOL, operating_point, solve_cycle
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    tol = num("tol", args.tol)
+    tol = DEFAULT_CYCLE_TOL if tol is None else tol
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    if args.operating_point:
+        if args.lam is None:
+            raise ParameterError("--lam", None, "is required with --operating-point")
+        for flag, value in (("--x-r", args.x_r), ("--lam0", args.lam0), ("--start", args.start)):
+            if value is not None:
+                raise ParameterError(flag, value, "applies to the design problem only "
+                                     "(not with --operating-point)")
+        r = operating_point(p, num("lam", args.lam), x_l0=num("x_l0", args.x_l),
+                            method=args.method, tol=tol, options=sim_options(args))
+        q = p
+    else:
+        if args.lam is not None:
+            raise ParameterError("--lam", args.lam, "needs --operating-point (a design finds lam)")
+        r = solve_cycle(p, free=args.free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
+                        lam0=num("lam0", args.lam0), start=num("start", args.start),
+                        method=args.method, tol=tol, options=sim_options(args))
+        q = p.replace(**{r.free: r.free_value}) if r.free_value is not None and \
+            r.free_value >= 0 else p
+    plot_file = None
+    if plot_dir is not None and r.t.size >= 3:
+        from .plotting import cycle_figure
+        plot_file = cycle_figure(r, q, plot_dir / "cycle", args.fmt)
+    if args.json:
+        doc = r.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, q)
+    else:
+        print_summary(_cycle_rows(r, q))
+        if plot_file is not None:
+            print(f"cycle figure: {plot_file}")
+    return EXIT_OK if r.converged else EXIT_FAILED
+
+
+# -- sensitivity --------------------------------------------------------------------
+def _target_args(sp) -> None:
+    """``--x-l``/``--x-r``: the cycle's turning points (sensitivity, optimize, optimal-load)."""
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+
+
+def _sensitivity_parser(sub, common) -> None:
+    """The ``sensitivity`` subcommand's options."""
+    sp = sub.add_parser("sensitivity", parents=[common],
+                        help="derivatives of the solved outputs w.r.t. every key",
+                        description="Design sensitivities by the implicit function theorem at "
+                                    "the solution: d output / d key and the elasticities "
+                                    "(d output / d key)(key / output).")
+    sp.add_argument("--problem", default="stroke", choices=("stroke", "cycle"),
+                    help="the stroke (lam with x_max = x_s) or the cycle's design (default stroke)")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the cycle's free key (default c_e)")
+    _target_args(sp)
+    sp.add_argument("--outputs", default=None, metavar="A,B",
+                    help="outputs to differentiate, comma-separated (default lam,t_turn for "
+                         "the stroke; lam,<free>,frequency,power,efficiency for the cycle)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/tornado_<output>.<format>: the elasticities")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_sensitivity)
+
+
+def cmd_sensitivity(args: argparse.Namespace) -> int:
+    """``linear-engine sensitivity``: derivatives and elasticities of the solved outputs."""
+    from .sensitivities import sensitivity
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    outputs = None if args.outputs is None else [o.strip() for o in args.outputs.split(",")]
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    try:
+        s = sensitivity(p, args.problem, outputs, free=args.free, x_l=num("x_l", args.x_l),
+                        x_r=num("x_r", args.x_r), options=sim_options(args))
+    except ParameterError as exc:
+        if exc.key == "p":          # the solve at which to differentiate did not converge
+            _print_error(exc.rule)
+            return EXIT_FAILED
+        raise
+    files = []
+    if plot_dir is not None:
+        from .sensitivity_figures import tornado_figures
+        files = tornado_figures(s, plot_dir, args.fmt)
+    if args.json:
+        doc = s.to_dict()
+        doc["plots"] = [str(f) for f in files]
+        print_json(doc, p)
+        return EXIT_OK
+    print(f"{s.problem} sensitivities" + (f" (free {s.free})" if s.free else "")
+          + ": d output / d key and elasticity (d ln output / d ln key)")
+    for o in s.outputs:
+        print(f"\n{o} = {s.values[o]:.10g}")
+        rows = sorted(s.keys, key=lambda k: -abs(s.derivative(o, k) * s.params[k]))
+        for k in rows:
+            e = s.elasticity(o, k)
+            print(f"  {k:<8} d/dkey = {s.derivative(o, k):+.6e}   elasticity = "
+                  + (f"{e:+.4f}" if math.isfinite(e) else "- (key = 0)"))
+    for f in files:
+        print(f"tornado chart: {f}")
+    return EXIT_OK
+
+
+# -- optimize ---------------------------------------------------------------------
+def _optimize_parser(sub, common) -> None:
+    """The ``optimize`` subcommand's options."""
+    sp = sub.add_parser("optimize", parents=[common], help="the design that maximizes an output",
+                        description="Parametric design optimization: IPOPT with exact first "
+                                    "derivatives through both strokes (or SciPy SLSQP), the "
+                                    "periodic cycle (or the stroke) as equality constraints.")
+    g = sp.add_mutually_exclusive_group(required=True)
+    g.add_argument("--maximize", metavar="OUTPUT", help="output to maximize (e.g. power)")
+    g.add_argument("--minimize", metavar="OUTPUT", help="output to minimize")
+    sp.add_argument("--vary", action="append", default=[], metavar="KEY=LO:HI",
+                    help="a key the design may change, with its bounds (repeatable)")
+    sp.add_argument("--constraint", action="append", default=[], metavar="OUT<=V",
+                    help="a constraint on an output, e.g. 'p_peak_l<=1e7' (repeatable)")
+    sp.add_argument("--start", action="append", default=[], metavar="KEY=VALUE",
+                    help="start of a varied key (default its value in the parameter set)")
+    sp.add_argument("--problem", default="cycle", choices=("cycle", "stroke"),
+                    help="the periodic cycle (default; recommended) or the single stroke")
+    sp.add_argument("--free", default="c_e", metavar="KEY",
+                    help="the cycle's free key (default c_e)")
+    _target_args(sp)
+    sp.add_argument("--method", default="ipopt", choices=("ipopt", "slsqp"),
+                    help="ipopt (exact first derivatives; default) or slsqp (finite differences)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/history.<format> and DIR/cycle.<format> (the optimum)")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_optimize)
+
+
+def _parse_constraint(text: str) -> tuple[str, tuple[str, float]]:
+    for op in ("<=", ">="):
+        if op in text:
+            name, value = text.split(op, 1)
+            return name.strip(), (op, parse_float(f"--constraint {name.strip()}", value.strip()))
+    raise ParameterError("--constraint", text, "must be OUTPUT<=VALUE or OUTPUT>=VALUE")
+
+
+def _parse_vary(text: str) -> tuple[str, tuple[float, float]]:
+    key, bounds = split_item("--vary", text, "x_m=0.024:0.05")
+    parts = bounds.split(":")
+    if len(parts) != 2:
+        raise ParameterError("--vary", text, "must be KEY=LO:HI, e.g. x_m=0.024:0.05")
+    return key.strip(), (parse_float(f"--vary {key} lo", parts[0]),
+                         parse_float(f"--vary {key} hi", parts[1]))
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    """``linear-engine optimize``: the optimal design within bounds and constraints."""
+    from .optimization import optimize
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    if not args.vary:
+        raise ParameterError("--vary", None, "give at least one KEY=LO:HI")
+    vary = dict(_parse_vary(t) for t in args.vary)
+    cons = dict(_parse_constraint(t) for t in args.constraint)
+    start = {}
+    for item in args.start:
+        key, value = split_item("--start", item, "x_m=0.03")
+        start[key.strip()] = parse_float(f"--start {key}", value)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    r = optimize(p, maximize=args.maximize, minimize=args.minimize, vary=vary, constraints=cons,
+                 problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
+                 x_r=num("x_r", args.x_r), start=start or None, method=args.method,
+                 options=sim_options(args))
+    files = []
+    if plot_dir is not None and r.history:
+        from .optimization_figures import history_figure
+        files.append(history_figure(r, plot_dir / "history", args.fmt))
+        if r.problem == "cycle" and r.check is not None and r.check.t.size >= 3:
+            from .cycle_figures import cycle_figure
+            files.append(cycle_figure(r.check, EngineParams.from_dict(r.optimum),
+                                      plot_dir / "cycle", args.fmt))
+    q = EngineParams.from_dict(r.optimum)
+    if args.json:
+        doc = r.to_dict()
+        doc["plots"] = [str(f) for f in files]
+        print_json(doc, q)
+    else:
+        rows = [("problem", r.problem), ("method", r.method),
+                ("converged", "yes" if r.converged else f"NO ({r.cause})"),
+                (f"{r.sense}", f"{r.objective_name} = {r.objective:.10g}")]
+        rows += [(k, f"{v:.10g}") for k, v in r.varied.items()]
+        rows.append(("lam", f"{r.lam:.10g}"))
+        if r.free:
+            rows.append((r.free, f"{r.optimum[r.free]:.10g}"))
+        for name, (op, v, a) in r.constraints.items():
+            rows.append((f"{name} {op} {v:g}", f"{a:.8g}"))
+        rows.append(("binding", ", ".join(f"{b} (d {r.objective_name}/d bound = "
+                                          f"{r.multipliers[b]:.4g})" if b in r.multipliers
+                                          else b for b in r.binding) or "none"))
+        rows += [("iterations", str(r.iterations)),
+                 ("n_sim", f"{r.n_sim} cycles, {r.n_jacobian} Jacobians"),
+                 ("time", f"{r.time_s:.3f} s"), ("message", r.message)]
+        print_summary(rows)
+        for f in files:
+            print(f"figure: {f}")
+    return EXIT_OK if r.converged else EXIT_FAILED
+
+
+# -- optimal-load -----------------------------------------------------------------
+def _optimal_load_parser(sub, common) -> None:
+    """The ``optimal-load`` subcommand's options."""
+    sp = sub.add_parser("optimal-load", parents=[common],
+                        help="the generator force that maximizes the cycle's power",
+                        description="Optimal control of the generator force u(t) (u v >= 0, "
+                                    "|u| <= u_max) over the periodic cycle by direct "
+                                    "collocation, against the passive load c_e v.")
+    sp.add_argument("--u-max", dest="u_max", required=True, metavar="N",
+                    help="bound of the generator force, N")
+    _target_args(sp)
+    sp.add_argument("--n-intervals", dest="n_intervals", default="40", metavar="N",
+                    help="collocation intervals per stroke, a multiple of 4 (default 40)")
+    sp.add_argument("--gains", default=None, metavar="U1,U2,...",
+                    help="also the power gain at these force bounds, N (comma-separated)")
+    sp.add_argument("--plot", metavar="DIR",
+                    help="also write DIR/optimal_load.<format>: force vs time and position")
+    format_arg(sp, "format of --plot (default png)")
+    sp.set_defaults(func=cmd_optimal_load)
+
+
+def cmd_optimal_load(args: argparse.Namespace) -> int:
+    """``linear-engine optimal-load``: the optimal generator force and its power gain."""
+    from .cycle_solvers import solve_cycle
+    from .optimal_control import optimal_load
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    u_max = parse_float("u_max", args.u_max)
+    n = parse_float("n_intervals", args.n_intervals)
+    if n != int(n):
+        raise ParameterError("n_intervals", args.n_intervals, "must be a multiple of 4, >= 8")
+    gains = [] if args.gains is None else [parse_float("gains", g) for g in args.gains.split(",")]
+    for g in gains:
+        if not g > 0:
+            raise ParameterError("gains", g, "must be force bounds > 0 (N)")
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    x_l, x_r = num("x_l", args.x_l), num("x_r", args.x_r)
+    if not (isinstance(u_max, float) and u_max > 0):
+        raise ParameterError("u_max", u_max, "must be a finite number > 0 (N)")
+    passive = solve_cycle(p, free="c_e", x_l=x_l, x_r=x_r)
+    if not passive.converged:
+        _print_error(f"no passive design holds this stroke: {passive.message}")
+        return EXIT_FAILED
+    r = optimal_load(p, u_max, x_l=x_l, x_r=x_r, n_intervals=int(n), passive=passive)
+    curve = [optimal_load(p, g, x_l=x_l, x_r=x_r, n_intervals=int(n), passive=passive)
+             for g in gains]
+    plot_file = None
+    if plot_dir is not None and r.converged:
+        from .optimization_figures import optimal_load_figure
+        plot_file = optimal_load_figure(r, plot_dir / "optimal_load", args.fmt, passive=passive,
+                                        curve=[c for c in curve if c.converged] or None)
+    if args.json:
+        doc = r.to_dict()
+        doc["gains"] = [{"u_max": c.u_max, "power": c.power, "gain": c.gain,
+                         "error_estimate": c.error_estimate, "converged": c.converged}
+                        for c in curve]
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
+    else:
+        rows = [("converged", "yes" if r.converged else f"NO ({r.cause})"),
+                ("u_max", f"{r.u_max:g} N"), ("lam", f"{r.lam:.10g}"),
+                ("t_power, t_return", f"{r.t_power * 1e3:.6g} ms, {r.t_return * 1e3:.6g} ms"),
+                ("frequency", f"{r.frequency:.6g} Hz"),
+                ("energy_out", f"{r.energy_out:.6g} J per cycle"),
+                ("power", f"{r.power:.6g} W (error estimate {r.error_estimate:.2g} W)"),
+                ("passive design", f"{r.passive_power:.6g} W (c_e = {r.passive_c_e:.6g} N s/m, "
+                                   f"lam = {r.passive_lam:.8g})"),
+                ("gain", f"{100 * r.gain:+.3f} %")]
+        rows += [(f"gain at u_max = {c.u_max:g} N",
+                  f"{100 * c.gain:+.3f} % ({c.power:.6g} W)" if c.converged else c.message)
+                 for c in curve]
+        rows += [("message", r.message)]
+        print_summary(rows)
+        if plot_file is not None:
+            print(f"figure: {plot_file}")
+    return EXIT_OK if r.converged else EXIT_FAILED
+
+
 # -- entry point -----------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``linear-engine`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
@@ -559,13 +962,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return func(args)
     except ParameterError as exc:
-        _print_error(str(exc))
+        _print_error(_with_origin(exc, args))
         return EXIT_BAD_INPUT
     except IntegrationError as exc:
         _print_error(str(exc))
         return EXIT_FAILED
     except OSError as exc:             # e.g. a disk that fills up while writing
         _print_error(f"{exc.filename or 'output'}: {exc.strerror or exc}")
+        return EXIT_FAILED
+    except ArithmeticError as exc:     # a last resort: the input checks should have caught it
+        _print_error(f"arithmetic {type(exc).__name__} ({exc}) with these parameters; "
+                     "please report the command line")
         return EXIT_FAILED
 
 

@@ -22,8 +22,8 @@ from scipy.optimize import brentq
 
 from .params import EngineParams, ParameterError, kick_head, kick_index
 
-__all__ = ["force", "work", "work_terms", "lam_star", "moves", "x_max", "dx_max_dlam",
-           "t_turn"]
+__all__ = ["force", "work", "work_terms", "lam_star", "lam_star_or_nan", "lam_star_curves",
+           "LAM_STAR_READINGS", "moves", "x_max", "dx_max_dlam", "d2x_max_dlam2", "t_turn"]
 
 # Largest k tried for the upper bracket x_m - (x_m - x0) 2^-k; beyond ~50 the
 # point is within a few ulps of x_m and stops being distinct from it.
@@ -232,6 +232,14 @@ def lam_star(p: EngineParams) -> float:
     return math.sqrt(drive / float(kick))
 
 
+def lam_star_or_nan(p: EngineParams) -> float:
+    """:func:`lam_star`, or nan where it does not apply (``c_e > 0``, or no ``lam`` reaches ``x_s``)."""
+    try:
+        return lam_star(p)
+    except ValueError:
+        return math.nan
+
+
 def moves(p: EngineParams, lam: float) -> bool:
     """Whether the piston starts moving right: ``F(x0) > 0`` at rest.
 
@@ -371,6 +379,45 @@ def dx_max_dlam(p: EngineParams, lam: float) -> float:
     return 2.0 * lam * kick / float(force(p, xm, lam))
 
 
+def d2x_max_dlam2(p: EngineParams, lam: float) -> float:
+    """Second derivative of the turning point with respect to ``lam``, m.
+
+    ``W(x_max(lam); lam) = 0`` with ``W = W_drive(x) - lam^2 W_kick(x)``
+    differentiated twice in ``lam``::
+
+        F x'' + F_x x'^2 + 2 F_lam x' - 2 W_kick = 0,
+
+    where ``F = W_x`` is the net force, ``F_x`` its slope in ``x``,
+    ``F_lam = -2 lam A P_r(x)`` (the kickback force at ``lam = 1`` times
+    ``-2 lam``) and ``x' = dx_max/dlam``, all at ``x_max``.
+
+    Parameters
+    ----------
+    p : EngineParams
+        Parameter set with ``c_e = 0``.
+    lam : float
+        Bore scale, dimensionless.
+
+    Returns
+    -------
+    float
+        m per unit ``lam^2``; ``0.0`` on the flat branch ``F(x0) <= 0``.
+    """
+    _require_closed_form(p)
+    if not moves(p, lam):
+        return 0.0
+    xm = _turning_point(p, lam)
+    n, A = p.n, p.area
+    drive = A * p.p_l * ((p.x_m + p.p_l_at) / (p.x_m + xm)) ** n + \
+        p.q_in * (n - 1.0) * (p.x_m - p.x_s) ** (n - 1.0) / (p.x_m + xm) ** n
+    kick1 = A * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - xm)) ** n     # kick force at lam = 1
+    f = float(force(p, xm, lam))
+    f_x = -n * drive / (p.x_m + xm) - lam ** 2 * n * kick1 / (p.x_m - xm)
+    w_kick = work_terms(p, xm)["kick"]
+    d1 = 2.0 * lam * w_kick / f
+    return -(f_x * d1 ** 2 - 4.0 * lam * kick1 * d1 - 2.0 * w_kick) / f
+
+
 def t_turn(p: EngineParams, lam: float) -> float:
     """Time from rest at ``x0`` to the turning point, s (``c_e = 0``).
 
@@ -442,3 +489,44 @@ def t_turn(p: EngineParams, lam: float) -> float:
             return cur
         prev = cur
     return prev
+
+
+# -- lam*(x_m) -----------------------------------------------------------------
+#: The readings of :func:`lam_star_curves`, in drawing order.
+LAM_STAR_READINGS = ("eq3, x0 = -x_s", "eq3, x0 = 0", "bdc")
+
+
+def lam_star_curves(eq3: EngineParams, bdc: EngineParams, x_m_max: float = 0.06,
+                    n: int = 200) -> dict:
+    """``lam*`` against ``x_m`` over ``(x_s, x_m_max]`` for three readings of Eq. 3 (closed form).
+
+    Parameters
+    ----------
+    eq3 : EngineParams
+        Eq. 3 as printed (``p_l`` at ``x = 0``), with ``x0 = -x_s`` (preset ``paper-eq3``).
+    bdc : EngineParams
+        ``p_l`` read at ``x = +x_s`` (preset ``paper-bdc``); its ``x_s`` should be ``eq3``'s.
+    x_m_max : float
+        Largest half-stroke, m; ``> eq3.x_s``.
+    n : int
+        Points per curve, denser near ``x_s`` where the curves are steep.
+
+    Returns
+    -------
+    dict
+        ``x_m`` (m, shape ``(n,)``); ``lam``: one array per reading of
+        :data:`LAM_STAR_READINGS`: ``"eq3, x0 = -x_s"`` (``eq3`` as given),
+        ``"eq3, x0 = 0"`` (``eq3`` with ``x0 = 0``) and ``"bdc"`` (``bdc`` as
+        given); ``presets``: ``(x_m, lam*)`` of ``eq3`` and ``bdc`` at their
+        own ``x_m``, keyed by their reading; ``x_s`` (m) and ``lam_bound``
+        (``sqrt(p_l/p_r)`` of ``eq3``, the bound of the printed Eq. 3).
+    """
+    if not x_m_max > eq3.x_s:
+        raise ParameterError("x_m_max", x_m_max, f"must be > x_s = {eq3.x_s!r} m")
+    x_s = eq3.x_s
+    x_m = x_s + np.geomspace(1e-4 * (x_m_max - x_s), x_m_max - x_s, n)
+    cases = dict(zip(LAM_STAR_READINGS, ((eq3, {}), (eq3, {"x0": 0.0}), (bdc, {}))))
+    lam = {name: np.array([lam_star(base.replace(x_m=float(xm), **extra)) for xm in x_m])
+           for name, (base, extra) in cases.items()}
+    presets = {"eq3, x0 = -x_s": (eq3.x_m, lam_star(eq3)), "bdc": (bdc.x_m, lam_star(bdc))}
+    return {"x_m": x_m, "lam": lam, "presets": presets, "x_s": x_s, "lam_bound": eq3.lam_bound}

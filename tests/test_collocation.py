@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import linear_engine as le
+from linear_engine.results import Cause
 from linear_engine import reference
 from linear_engine.results import Cause
 from linear_engine.solvers.collocation import Options
@@ -118,7 +119,7 @@ def test_coarse_mesh_is_refined_until_tol_is_met():
 def test_past_max_mesh_the_cause_is_discretization_with_the_mesh_needed(p):
     r = le.solve(p, "collocation", 1.0, n_mesh=5, max_mesh=10, mesh="uniform")
     assert not r.converged
-    assert r.info["cause"] == Cause.DISCRETIZATION.value
+    assert r.cause is Cause.DISCRETIZATION
     need = r.info["n_mesh_needed"]
     assert need > 10 and f"n_mesh = {need}" in r.message and "raise max_mesh" in r.message
     assert r.info["x_max_error_estimate"] > 0.5 * r.tol
@@ -172,8 +173,8 @@ def test_generator_load_matches_newton():
                                             (EQ3.replace(lam_min=1.1), 2.0, "lower lam_min")])
 def test_root_outside_bounds_is_not_converged(p, lam0, bound):
     r = le.solve(p, "collocation", lam0, tol=1e-6)
-    assert not r.converged
-    assert "root outside bounds" in r.message and bound in r.message
+    assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS
+    assert bound in r.message
     assert p.lam_min <= r.lam <= p.lam_max
 
 

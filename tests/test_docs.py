@@ -8,7 +8,6 @@ This file is the one place allowed to hold the names of such documents
 from __future__ import annotations
 
 import json
-import math
 import os
 import re
 import subprocess

@@ -344,7 +344,7 @@ KNOWN = {
     (11, "collocation"): "discretization_error",
     # lam* ~ 100 and the paper's first step s_0 = 0.5 is absolute: 200 steps of
     # 0.5 (solvers/heuristic.py, not items 2-5 of issue 11).
-    (27, "heuristic"): "max_iter = # reached with |x_max - x_s| = # m",
+    (27, "heuristic"): "max_iterations",
 }
 
 

@@ -34,8 +34,8 @@ lam(2n)|`` (an estimate of the error of the returned ``lam(n)``) and
 ``x_max_error_estimate`` (that times ``|dx_max/dlam|``). While the latter
 exceeds ``tol / 2`` the mesh is halved again, up to ``max_mesh`` intervals;
 past that (or when the scheme's order extrapolates the estimate to a mesh
-beyond it) the result is not converged, ``info["cause"] =
-"discretization_error"``, and the message gives the estimate and the mesh
+beyond it) the result is not converged with cause
+``discretization_error``, and the message gives the estimate and the mesh
 that would be needed (``info["n_mesh_needed"]``). The mesh is graded by
 default (finer where the first guess is fast: a start or a turn near a
 head). Measured errors against mesh size: ``benchmarks/discretization.py``
@@ -439,7 +439,9 @@ def run(prob: Problem, opts: Options) -> Outcome:
         record(history, value, math.nan)
     record(history, lam, sol["xs"][-1] * p.x_m if ok else math.nan)
     return Outcome(lam, info["ipopt_iter_count"], history,
-                   failure="; ".join(failures) or None, info=info)
+                   failure="; ".join(failures) or None, info=info,
+                   cause=Cause.MAX_ITERATIONS if not ok and status == "Maximum_Iterations_Exceeded"
+                   else info.pop("cause", None))
 
 
 #: Refinement stops when the x_max error estimate is below this share of tol
@@ -454,7 +456,7 @@ def _refine(prob: Problem, opts: Options, tr: _Transcription, edges, sol, iterat
     Returns ``(solution on n, n, failures)``: the coarse solution of the last
     pair, whose error the pair estimates (the finer one is in ``info``).
     Stops at ``2 n > max_mesh``, or as soon as the scheme's order extrapolates
-    the estimate to a mesh beyond that (``info["cause"]`` is then
+    the estimate to a mesh beyond that (the cause is then
     ``discretization_error``).
     """
     p, n, q = prob.p, tr.n_mesh, order(opts.scheme, opts.degree)
@@ -484,7 +486,7 @@ def _refine(prob: Problem, opts: Options, tr: _Transcription, edges, sol, iterat
             return sol, n, []
         need = math.ceil(n * (est / target) ** (1.0 / q))
         if 4 * n > opts.max_mesh or need > opts.max_mesh:
-            info["cause"] = Cause.DISCRETIZATION.value
+            info["cause"] = Cause.DISCRETIZATION          # taken out of info by run
             info["n_mesh_needed"] = need
             return sol, n, [
                 f"discretization error estimate {est:.2g} m at n_mesh = {n} (|lam(n) - "

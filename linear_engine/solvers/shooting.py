@@ -45,6 +45,7 @@ from ..limits import IntegrationError
 from ..params import ParameterError
 from ..stroke import SimOptions
 from ..xmax import Differentiable
+from ..results import Cause
 from .base import Outcome, Problem, check_int, flat_branch_start, record
 
 __all__ = ["Options", "run", "scaled_ode", "RootfinderOptions", "rootfinder_options",
@@ -324,4 +325,7 @@ def run(prob: Problem, opts: Options) -> Outcome:
                        "shooting converged to a stroke time that is not the first turning point")
             failure += (f" (T = {T:.6g} s, first turn at {s.t_turn:.6g} s); "
                         "try lam0 nearer the root")
-    return Outcome(lam, iters, sh.history, failure=failure, info=info, n_sim_extra=sh.n_int)
+    return Outcome(lam, iters, sh.history, failure=failure, info=info, n_sim_extra=sh.n_int,
+                   cause=Cause.MAX_ITERATIONS if failure and not sh.errors and (
+                       failure.startswith("max_iter =")
+                       or info.get("rootfinder_status") == "max_iteration_reached") else None)
