@@ -76,18 +76,15 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     """Shooting on (lam, T) for every point with one mapped CasADi rootfinder."""
     import casadi as ca
 
-    from linear_engine import model
+    from linear_engine import cvodes, model
     from linear_engine import stroke as sim
+    from linear_engine.solvers.shooting import scaled_ode
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     y = ca.SX.sym("y", 2)
-    x, v = P.x_m * y[0], P.x_m * y[1] / T
-    dyn = ca.vertcat(y[1], T ** 2 * model.force(P, x, v, lam) / (P.m_s * P.x_m))
-    cv = {"abstol": 1e-14, "reltol": 1e-12, "linear_multistep_method": "adams",
-          "nonlinear_solver_iteration": "functional", "disable_internal_warnings": True,
-          "show_eval_warnings": False}
+    dyn = scaled_ode(P, y, lam, T)
     integ = ca.integrator("I", "cvodes", {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn},
-                          0.0, [1.0], cv)
+                          0.0, [1.0], cvodes.options(le.SimOptions()))
     keys = le.EngineParams.keys()
     u, pv, t_g = ca.MX.sym("u", 2), ca.MX.sym("pv", len(keys)), ca.MX.sym("Tg")
     k = dict(zip(keys, ca.vertsplit(pv)))

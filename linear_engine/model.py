@@ -23,9 +23,6 @@ from .params import EngineParams, kick_head, kick_index
 __all__ = ["symbolic_params", "area", "pressure_left", "pressure_kick", "force_terms",
            "force", "ode", "heat_cycle", "force_power", "force_return"]
 
-#: The force terms of Eq. 3, in the order :func:`force_terms` returns them.
-FORCE_TERMS = ("left", "kick", "heat", "friction", "load", "viscous")
-
 
 def symbolic_params() -> tuple[types.SimpleNamespace, ca.SX]:
     """SX symbols for every parameter key.

@@ -90,7 +90,7 @@ def test_ipopt_names_a_failed_stroke():
 @pytest.mark.parametrize("mname", [*METHODS, "shooting-kinsol"])
 @pytest.mark.parametrize("lam0", [0.5, 1.0])
 def test_root_outside_bounds(mname, lam0):
-    method, kw = METHODS.get(mname, ("shooting", {"plugin": "kinsol"}))
+    method, kw = METHODS.get(mname, ("shooting", {"backend": "casadi", "plugin": "kinsol"}))
     r = le.solve(EQ3.replace(lam_max=1.0), method, lam0, **kw)
     assert not r.converged and r.cause is Cause.ROOT_OUTSIDE_BOUNDS
     assert "raise lam_max" in r.message
@@ -101,8 +101,8 @@ def test_shooting_counts_and_time():
     assert r.converged
     n_shoot = r.info["n_shooting_integrations"]
     # one stroke for T_guess at lam0, one for the first-turn check (reused by
-    # the re-check), and the shooting's own integrations
-    assert r.n_sim == n_shoot + 2 + r.info["n_check"]
+    # the re-check), those of restarts of T, and the shooting's own integrations
+    assert r.n_sim == n_shoot + 2 + r.info["n_restart_strokes"] + r.info["n_check"]
     assert len(r.history) == n_shoot and r.history[0].lam == 1.0
     assert r.iterations in (len(r.history) - 1, len(r.history) - 2)   # + the final residual check
     assert r.info["T"] == pytest.approx(reference.t_turn(BDC, r.lam), rel=1e-6)
@@ -112,8 +112,31 @@ def test_shooting_counts_and_time():
 @pytest.mark.parametrize("p", [EQ3, BDC], ids=["paper-eq3", "paper-bdc"])
 @pytest.mark.parametrize("lam0", LAM0)
 def test_shooting_kinsol(p, lam0):
-    r = le.solve(p, "shooting", lam0, plugin="kinsol")
+    r = le.solve(p, "shooting", lam0, backend="casadi", plugin="kinsol")
     assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+
+
+@pytest.mark.parametrize("lam0", [2.83, 3.9123539232053424, 0.25, 0.3063439065108514])
+def test_shooting_keeps_lam_inside_the_bounds(lam0):
+    # Issue 11 item 2: from these starts the unbounded Newton step went to
+    # lam = 0.0052 or below 0 (CV_TOO_MUCH_WORK), or spent max_iter near lam_min.
+    r = le.solve(EQ3, "shooting", lam0)
+    assert r.converged and abs(r.lam - reference.lam_star(EQ3)) <= 1e-9, r.message
+    assert all(EQ3.lam_min <= h.lam <= EQ3.lam_max for h in r.history)
+
+
+def test_ipopt_does_not_step_onto_the_flat_branch():
+    # Issue 11 item 4: from lam0 = 1 (a stroke near the head, slope ~0) the first
+    # step went past the flat branch's edge lam_f = 2.54 (dx_max/dlam = 0 there) and
+    # IPOPT crept back until Maximum_Iterations_Exceeded at lam = 2.63; root 1.889.
+    p = EQ3.replace(b_l=0.03926183718537206, p_l=448250.47056104353, p_r=67528.22113135897,
+                    q_in=48.014819481325006, x_s=0.018838974669477412, n=1.1992958045550177,
+                    x_m=0.041324205686728156, m_s=13.221158138424098,
+                    x0=-0.00034191229211865196, p_l_at=-0.0173126285330535,
+                    p_r_at=0.001887577420650927)
+    r = le.solve(p, "ipopt", 1.0)
+    assert r.converged and abs(r.lam - reference.lam_star(p)) <= 1e-9, r.message
+    assert r.info["ubx"] < p.lam_max and not reference.moves(p, r.info["ubx"] * (1 + 1e-9))
 
 
 def test_shooting_from_the_flat_branch_starts_off_it():

@@ -17,19 +17,14 @@ quadratically near the root, and ``constr_viol_tol`` is exactly the
 re-check's ``|x_max - x_s| <= tol``. The least-squares form
 ``min ((x_max - x_s)/x_s)^2`` leans on the L-BFGS Hessian instead (secant-
 like at best), its stopping test is on the gradient ``2 r r'`` (so on ``|r|``
-only through ``r'``), and a zero slope counts as success there.
-Measured at tol 1e-12 m, strokes (n_sim) / wall time:
+only through ``r'``), and a zero slope counts as success there; it also
+took more strokes (measured: ``benchmarks/README.md``), and on the flat
+branch it returned ``Solve_Succeeded`` at a useless stationary point where
+feasibility fails honestly. Hence feasibility.
 
-    start               feasibility       least squares
-    eq3, lam0 = 1       4 / 12.5 ms       6 / 16.9 ms
-    eq3, lam0 = 2       5 / 14.3 ms       9 / 24.0 ms
-    bdc, lam0 = 1       6 / 14.9 ms      11 / 25.1 ms
-    bdc, lam0 = 2       5 / 12.0 ms       7 / 15.5 ms
-    lam0 = 0.5, 3.5     4-18 strokes      8-42 strokes   (eq3, bdc, x0 = 0, non-symmetric)
-
-and on the flat branch (before the start was moved off it, see
-:func:`flat_branch_start`) least squares returned ``Solve_Succeeded`` at a
-useless stationary point, feasibility an honest failure. Hence feasibility.
+The upper bound is ``min(lam_max, lam_f)`` (:func:`_upper_bound`): no root
+lies on the flat branch beyond ``lam_f``, and its zero slope would leave
+IPOPT without a direction.
 """
 from __future__ import annotations
 
@@ -41,7 +36,7 @@ import casadi as ca
 from ..params import ParameterError
 from ..xmax import xmax_function
 from ..results import Cause
-from .base import (Outcome, RootProblem, check_positive, check_int, flat_branch_start,
+from .base import (Outcome, RootProblem, check_positive, check_int, flat_branch_start, flat_edge,
                    history_since)
 
 
@@ -73,6 +68,19 @@ class Options:
             check_positive("tol", self.tol)
 
 
+def _upper_bound(p) -> float:
+    """``lam_max``, or the edge ``lam_f`` of the flat branch if that lies inside the bounds.
+
+    Beyond ``lam_f`` the piston does not move (``x_max = x0 < x_s``, no root)
+    and ``dx_max/dlam = 0``: a step there leaves IPOPT without a direction.
+    From ``lam0 = 1`` a stroke near the head (slope ~0) gave a Newton step past
+    ``lam_f``, and IPOPT crept back by its regularization alone until
+    ``Maximum_Iterations_Exceeded``.
+    """
+    lam_f, _ = flat_edge(p)
+    return lam_f if p.lam_min < lam_f < p.lam_max else p.lam_max
+
+
 def run(prob: RootProblem, opts: Options) -> Outcome:
     p, ev = prob.p, prob.ev
     f = xmax_function(p, evaluator=ev)
@@ -92,8 +100,8 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
                        {"ipopt": ip, "print_time": False, "error_on_fail": False,
                         "show_eval_warnings": False})
     start, n_err = len(ev.log), len(ev.errors)     # the start's stroke (if any) is history too
-    lam_start = flat_branch_start(prob)
-    sol = solver(x0=lam_start, lbx=p.lam_min, ubx=p.lam_max, lbg=0.0, ubg=0.0)
+    lam_start, ubx = flat_branch_start(prob), _upper_bound(p)
+    sol = solver(x0=lam_start, lbx=p.lam_min, ubx=ubx, lbg=0.0, ubg=0.0)
     st = solver.stats()
     lam_out = float(sol["x"])
     if math.isfinite(lam_out):       # IPOPT relaxes bounds by ~1e-8: report inside them
@@ -108,5 +116,6 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
         failure = (failure or "IPOPT met a failed stroke") + f"; first stroke error: {ev.errors[n_err]}"
     return Outcome(lam_out, iters, history, failure=failure,
                    cause=Cause.MAX_ITERATIONS if status == "Maximum_Iterations_Exceeded" else None,
-                   info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start})
+                   info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start,
+                         "ubx": ubx})
 

@@ -2,7 +2,8 @@
 
 ``x_max(lam)`` comes from :func:`scipy.integrate.solve_ivp` (DOP853) with a
 terminal event on ``v = 0`` falling through zero, the force of
-Eq. 3 written out in scalar Python (the generator load ``-c_e v``
+Eq. 3 written out in scalar Python (the generator load ``-c_e v``, the
+viscous friction ``-c_f v``, the kickback head ``x_mr`` and exponent ``n_r``
 included, so ``c_e > 0`` works here); the root of ``x_max(lam) - x_s`` on
 ``[lam_min, lam_max]`` comes from :func:`scipy.optimize.brentq`. Nothing here
 uses CasADi: it is the baseline the CasADi methods are compared against
@@ -25,7 +26,7 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from .. import reference
-from ..params import EngineParams, ParameterError
+from ..params import EngineParams, ParameterError, kick_head, kick_index
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head, head_error
 from ..results import Cause
 from .base import Outcome, RootProblem, check_positive, check_int, record
@@ -44,10 +45,12 @@ _MAX_CONTINUATIONS = 30
 _EPS = float(np.finfo(float).eps)
 
 
-def _scales(p: EngineParams, lam: float, f0: float) -> tuple[float, float]:
-    """Free-flight time (s) over the gap to the right head under ``F(x0)``, and a velocity scale (m/s)."""
-    t_ff = math.sqrt(2.0 * p.m_s * (p.x_m - p.x0) / f0)
-    return t_ff, (p.x_m - p.x0) / t_ff
+def _scales(p: EngineParams, f0: float) -> tuple[float, float]:
+    """Free-flight time (s) over the gap to the kickback head under ``F(x0)``, and a
+    velocity scale (m/s)."""
+    gap = kick_head(p) - p.x0
+    t_ff = math.sqrt(2.0 * p.m_s * gap / f0)
+    return t_ff, gap / t_ff
 
 
 def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
@@ -68,14 +71,14 @@ def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
         if free_passes:                       # with a load that did not stop it in time
             raise head_error(p, lam, f" ({exc.reason})") from None
         raise
-    if x_max > p.x_m * (1.0 - HEAD_GAP):
+    if x_max > kick_head(p) * (1.0 - HEAD_GAP):
         raise head_error(p, lam)
     return x_max, t_turn, calls
 
 
 def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | None,
                       f0: float) -> tuple[float, float, int]:
-    t_ff, v_scale = _scales(p, lam, f0)
+    t_ff, v_scale = _scales(p, f0)
     atol_x = DEFAULT_ATOL_REL * p.x_m if atol is None else atol
     atol_v = atol_x * v_scale / p.x_m
     m_s = p.m_s
@@ -83,17 +86,21 @@ def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | No
     # The right-hand side as a user would write it: scalar math on constants
     # computed once (reference.force validates its input on every call,
     # which measured ~30% of a stroke's time).
-    A, n, xm = p.area, p.n, p.x_m
+    A, n, xm, xr, nr = p.area, p.n, p.x_m, kick_head(p), kick_index(p)
     c_left = A * p.p_l * (xm + p.p_l_at) ** n
-    c_kick = lam ** 2 * A * p.p_r * (xm - p.p_r_at) ** n
+    c_kick = lam ** 2 * A * p.p_r * (xr - p.p_r_at) ** nr
     c_heat = p.q_in * (n - 1) * (xm - p.x_s) ** (n - 1)
-    f_f, c_e = p.f_f, p.c_e
+    f_f, c_v = p.f_f, p.c_e + p.c_f                 # the load and viscous friction, both ~ v
+
+    # A trial stage of a step that is too long may lie beyond a head, where
+    # the power laws are not real: evaluate it just inside the head instead.
+    # The huge force there makes DOP853 reject that step and try a shorter
+    # one (aborting instead lost strokes that turn near, not at, the head).
+    x_lo, x_hi = -xm * (1.0 - _EPS), xr * (1.0 - _EPS)
 
     def rhs(t, z):
-        x, v = z
-        if not -xm < x < xm:                  # a trial stage beyond a head
-            raise _HeadCrash
-        force = (c_left + c_heat) / (xm + x) ** n - c_kick / (xm - x) ** n - f_f - c_e * v
+        x, v = min(max(z[0], x_lo), x_hi), z[1]
+        force = (c_left + c_heat) / (xm + x) ** n - c_kick / (xr - x) ** nr - f_f - c_v * v
         return (v, force / m_s)
 
     def turn(t, z):
@@ -103,22 +110,16 @@ def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | No
     t0, z0, horizon, calls = 0.0, (p.x0, 0.0), _HORIZON_FLIGHTS * t_ff, 0
     for _ in range(_MAX_CONTINUATIONS):
         calls += 1
-        try:
-            sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=rtol,
-                            atol=(atol_x, atol_v), events=turn)
-        except _HeadCrash:
-            raise IntegrationError(lam, "solve_ivp stepped beyond a cylinder head "
-                                        "(|x| >= x_m)") from None
+        sol = solve_ivp(rhs, (t0, t0 + horizon), z0, method="DOP853", rtol=rtol,
+                        atol=(atol_x, atol_v), events=turn)
+        if np.max(sol.y[0]) > xr * (1.0 - HEAD_GAP):
+            raise head_error(p, lam)          # an accepted step that close to the head
         if sol.status == 1 and sol.t_events[0].size:
             return float(sol.y_events[0][0][0]), float(sol.t_events[0][0]), calls
         if sol.status != 0:
             raise IntegrationError(lam, f"solve_ivp (DOP853) failed: {sol.message}")
         t0, z0, horizon = float(sol.t[-1]), tuple(sol.y[:, -1]), 2.0 * horizon
     raise IntegrationError(lam, "solve_ivp found no turning point (v stayed > 0)")
-
-
-class _HeadCrash(Exception):
-    pass
 
 
 def x_max_scipy(p: EngineParams, lam: float, rtol: float = DEFAULT_RTOL,
@@ -207,10 +208,10 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
         try:
             x, _, n = _integrate(p, float(lam), opts.rtol, opts.atol)
         except IntegrationError as exc:
-            # x_max = x_m to within HEAD_GAP x_m: beyond x_s (as RootProblem.x_max).
-            if not (exc.reaches_head and p.x_s < p.x_m * (1.0 - HEAD_GAP)):
+            # x_max = x_mr to within HEAD_GAP x_mr: beyond x_s (as RootProblem.x_max).
+            if not (exc.reaches_head and p.x_s < kick_head(p) * (1.0 - HEAD_GAP)):
                 raise
-            x, n = p.x_m, 0
+            x, n = exc.x_limit, 0
         calls[0] += n
         record(history, lam, x)
         return x - p.x_s

@@ -18,7 +18,6 @@ row with ``converged = false``, its ``cause`` and its message; the sweep goes on
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 from typing import Any, Callable, Mapping, Sequence
 
