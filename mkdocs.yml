@@ -30,6 +30,7 @@ nav:
   - The cycle: cycle.md
   - The exact reference: reference.md
   - Numerics: numerics.md
+  - Solver study: solver-study.md
   - API reference: api.md
   - Changelog: changelog.md
 
