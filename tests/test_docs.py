@@ -8,6 +8,7 @@ This file is the one place allowed to hold the names of such documents
 from __future__ import annotations
 
 import json
+import math
 import os
 import re
 import subprocess
@@ -36,8 +37,8 @@ MD_NAME = re.compile(r"[\w./-]*[\w-]\.md\b", re.IGNORECASE)
 OUTPUT_NAMES = {"report.md"}
 # docs/page.md, "Section" (or 'Section'): the page must have that heading.
 CITATION = re.compile(r"""docs/([\w-]+\.md),\s*(?:"([^"\n]+)"|'([^'\n]+)')""")
-PAGES = ("index.md", "model.md", "cycle.md", "reference.md", "numerics.md", "tutorial.md", "api.md",
-         "changelog.md")
+PAGES = ("index.md", "model.md", "cycle.md", "reference.md", "numerics.md", "solver-study.md",
+         "tutorial.md", "api.md", "changelog.md")
 
 
 def _text_files() -> list[Path]:
@@ -99,7 +100,15 @@ def test_mkdocs_build_strict(tmp_path):
     api = (tmp_path / "site" / "api" / "index.html").read_text(encoding="utf-8")
     for name in ("linear_engine.stroke.simulate", "linear_engine.solvers.solve",
                  "linear_engine.reference.lam_star", "linear_engine.params.EngineParams",
-                 "linear_engine.results.SolveResult"):
+                 "linear_engine.results.SolveResult", "linear_engine.results.Cause",
+                 "linear_engine.solvers.default_start", "linear_engine.solvers.tol_floor",
+                 "linear_engine.second_order.curvature", "linear_engine.collection.cases",
+                 "linear_engine.study.run_study", "linear_engine.sweeps.sweep",
+                 "linear_engine.io.figure_path", "linear_engine.plotting.stroke_figure",
+                 "linear_engine.cycle.simulate_cycle", "linear_engine.cycle_solvers.solve_cycle",
+                 "linear_engine.cycle_solvers.operating_point",
+                 *(f"linear_engine.solvers.{le.solvers._MODULE.get(m, m)}.Options"
+                   for m in le.METHODS)):
         assert f'id="{name}"' in api, f"{name} missing from the API reference"
 
 
@@ -112,7 +121,8 @@ def test_pages_are_in_the_nav_and_cited_sections_exist():
     assert "Keys" in _headings(DOCS / "model.md")
     assert {"Known values", "Why the printed Eq. 3 cannot give 1.461"} <= _headings(
         DOCS / "reference.md")
-    assert {"The heuristic's order", "CasADi facts"} <= _headings(DOCS / "numerics.md")
+    assert {"Tolerance schedule", "The heuristic's order", "CasADi facts"} <= _headings(
+        DOCS / "numerics.md")
 
 
 # -- (2) the tutorial runs ---------------------------------------------------------
@@ -148,12 +158,20 @@ def test_tutorial_code_blocks_run(tmp_path, monkeypatch, capsys):
     for r in (ns["r"], ns["h"]):
         assert r.converged and abs(r.lam - lam_star) <= 1e-10, r.message
     assert [it.lam for it in ns["h"].history[:2]] == [2.0, 1.5]          # s0 = 0.5
+    # The cause and the default start: "Cause.CONVERGED converged", "0.9 False
+    # root_outside_bounds" (1.0 lies above lam_max), "True nan" (analytic with a load).
+    assert ns["r"].cause is le.Cause.CONVERGED and "Cause.CONVERGED converged" in out
     bad = ns["bad"]
-    assert not bad.converged
-    if hasattr(bad, "cause"):
-        assert bad.cause == "root_outside_bounds"
-    else:                                                   # before SolveResult.cause
-        assert "root outside bounds" in bad.message
+    assert not bad.converged and bad.cause is le.Cause.ROOT_OUTSIDE_BOUNDS
+    assert bad.lam0 == 0.9 == ns["tight"].lam_max and "0.9 False root_outside_bounds" in out
+    assert ns["na"].cause is le.Cause.NOT_APPLICABLE and math.isnan(ns["na"].lam)
+    # The page's cause table lists every cause of a stroke's solve, and names the cycle's.
+    rows = _table_after(DOCS / "tutorial.md", "Why a solve ended: the cause")[1:]
+    listed = [row[0].strip("`") for row in rows]
+    text = (DOCS / "tutorial.md").read_text(encoding="utf-8")
+    values = [c.value for c in le.Cause]
+    assert listed == values[:len(listed)]
+    assert all(f"`{v}`" in text for v in values[len(listed):])
 
     # compare: every method to the closed form.
     c = ns["c"]
