@@ -31,6 +31,9 @@ nav:
   - The exact reference: reference.md
   - Numerics: numerics.md
   - Solver study: solver-study.md
+  - Sensitivity: sensitivity.md
+  - Optimization: optimization.md
+  - Optimal control: optimal-control.md
   - API reference: api.md
   - Changelog: changelog.md
 

@@ -38,7 +38,8 @@ OUTPUT_NAMES = {"report.md"}
 # docs/page.md, "Section" (or 'Section'): the page must have that heading.
 CITATION = re.compile(r"""docs/([\w-]+\.md),\s*(?:"([^"\n]+)"|'([^'\n]+)')""")
 PAGES = ("index.md", "model.md", "cycle.md", "reference.md", "numerics.md", "solver-study.md",
-         "tutorial.md", "api.md", "changelog.md")
+         "sensitivity.md", "optimization.md", "optimal-control.md", "tutorial.md", "api.md",
+         "changelog.md")
 
 
 def _text_files() -> list[Path]:
@@ -107,6 +108,8 @@ def test_mkdocs_build_strict(tmp_path):
                  "linear_engine.io.figure_path", "linear_engine.plotting.stroke_figure",
                  "linear_engine.cycle.simulate_cycle", "linear_engine.cycle_solvers.solve_cycle",
                  "linear_engine.cycle_solvers.operating_point",
+                 "linear_engine.sensitivities.sensitivity", "linear_engine.optimization.optimize",
+                 "linear_engine.optimal_control.optimal_load",
                  *(f"linear_engine.solvers.{le.solvers._MODULE.get(m, m)}.Options"
                    for m in le.METHODS)):
         assert f'id="{name}"' in api, f"{name} missing from the API reference"
