@@ -10,6 +10,7 @@ The public API lives here::
     c = le.solve_cycle(p, free="c_e")          # the periodic cycle: lam and c_e
 """
 from . import collection, reference
+from .batch import simulate_many, solve_many
 from .comparison import Comparison, compare
 from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
 from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
@@ -26,8 +27,8 @@ from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
-           "simulate", "SimOptions", "SimResult", "IntegrationError",
-           "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate",
+           "simulate", "SimOptions", "SimResult", "IntegrationError", "simulate_many",
+           "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate", "solve_many",
            "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
            "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",

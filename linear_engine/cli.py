@@ -98,11 +98,14 @@ def build_parser() -> argparse.ArgumentParser:
 
     sp = sub.add_parser("compare", parents=[common], help="every method side by side",
                         description="Run every method from the same lam0 and tabulate them "
-                                    "with the closed-form reference.")
-    solver_args(sp, "start value of lam for every method (default as for solve)")
+                                    "with the closed-form reference. With --problem cycle: "
+                                    "every design method of the periodic cycle.")
+    solver_args(sp, "start value of lam for every method (default as for solve; cycle: "
+                    "estimated)")
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
+    _problem_args(sp)
     # -- compare --collection (solver study; see _cmd_compare_collection) --
     sp.add_argument("--collection", nargs="?", const="all", metavar="TAG",
                     help="every method over the solver-study collection (or its cases with "
@@ -113,15 +116,19 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
                         description="Solve for lam at every point of a grid of parameter values "
                                     "(the full product of the --grid items, the last fastest), "
-                                    "in parallel, into a CSV written row by row (resumable).")
+                                    "in parallel, into a CSV written row by row (resumable). "
+                                    "With --problem cycle: the periodic cycle's design (lam and "
+                                    "the --free key) at every point.")
     sp.add_argument("--grid", dest="grid", action="append", default=[], required=True,
                     metavar="KEY=START:STOP:NUM",
                     help="a swept parameter: NUM values from START to STOP (linspace), or "
                          "KEY=V1,V2,... (repeatable, one per key)")
+    _problem_args(sp)
     sp.add_argument("--method", default="newton", metavar="M",
-                    help="one of " + ", ".join(_methods()) + " (default newton)")
-    solver_args(sp, "start of a point without a solved neighbour (default 1.0; the others "
-                    "start from a neighbour's lam)", "1.0")
+                    help="one of " + ", ".join(_methods()) + " (default newton); cycle: one "
+                         "of newton, ipopt, shooting, scipy, collocation")
+    solver_args(sp, "start of a point without a solved neighbour (default 1.0; cycle: "
+                    "estimated; the others start from a neighbour's lam)")
     sp.add_argument("--option", dest="options", action="append", default=[],
                     metavar="KEY=VALUE", help="an option of the method (repeatable)")
     sp.add_argument("--out", required=True, metavar="FILE.csv",
@@ -158,6 +165,37 @@ def build_parser() -> argparse.ArgumentParser:
     _optimize_parser(sub, common)
     _optimal_load_parser(sub, common)
     return parser
+
+
+def _problem_args(sp) -> None:
+    """``--problem`` and the cycle's ``--free``, ``--x-l``, ``--x-r``, ``--start``
+    (sweep and compare)."""
+    sp.add_argument("--problem", default="stroke", metavar="P",
+                    help="stroke (lam* of the stroke from rest, default) or cycle (the periodic "
+                         "cycle's design: lam and the --free key with turning points "
+                         "--x-l/--x-r)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the cycle's second unknown (default c_e; --problem cycle)")
+    sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
+                    help="the cycle's left turning point, m (default -x_s)")
+    sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
+                    help="the cycle's right turning point, m (default +x_s)")
+    sp.add_argument("--start", default=None, metavar="V",
+                    help="the cycle's start of the free key (default: estimated from the "
+                         "energy invariant; a sweep's other points start from a neighbour)")
+
+
+def _check_problem(args) -> bool:
+    """Whether ``args`` ask for the cycle; the cycle's flags refused with the stroke."""
+    if args.problem not in ("stroke", "cycle"):
+        raise ParameterError("--problem", args.problem, "must be one of stroke, cycle")
+    if args.problem == "stroke":
+        for flag, value in (("--free", args.free), ("--x-l", args.x_l), ("--x-r", args.x_r),
+                            ("--start", args.start)):
+            if value is not None:
+                raise ParameterError(flag, value, "applies to --problem cycle only (the "
+                                     "stroke has one unknown, lam)")
+    return args.problem == "cycle"
 
 
 def format_arg(sp, help_text, default="png"):
@@ -385,6 +423,11 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .comparison import PAPER_LAM, compare
     from .solvers import DEFAULT_TOL
 
+    if _check_problem(args):
+        if getattr(args, "collection", None) is not None:
+            raise ParameterError("--collection", args.collection, "applies to --problem "
+                                 "stroke only (the solver study is of the stroke)")
+        return _cmd_compare_cycle(args)
     if getattr(args, "collection", None) is not None:      # compare --collection
         return _cmd_compare_collection(args)
     p = load_params(args)
@@ -496,6 +539,9 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
 
 _SWEEP_KEYS = {"out": "--out", "resume": "--resume", "workers": "--workers",
                "scheduler": "--scheduler", "backend": "--backend"}
+#: Errors on these keys are reported under their flag, with the value as given.
+_SWEEP_FLAGS = {"problem": "--problem", "free": "--free", "x_l": "--x-l", "x_r": "--x-r",
+                "start": "--start"}
 
 
 def _parse_workers(text: str | None) -> int | None:
@@ -519,8 +565,23 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     grid = parse_grid(args.grid)
-    lam0, tol = _solver_inputs(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    cycle = args.problem == "cycle"
+    if args.lam0 is None and not cycle:
+        args.lam0 = "1.0"
+    lam0 = num("lam0", args.lam0)
+    tol = num("tol", args.tol)
+    problem_args = dict(problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
+                        x_r=num("x_r", args.x_r))
+    starts = {k: v for k, v in (("lam0", lam0), ("start", num("start", args.start)))
+              if v is not None}
+    if tol is not None or not cycle:
+        starts["tol"] = DEFAULT_TOL if tol is None else tol
     options = _parse_options(args.options)
+    for key in options:
+        if key in ("lam0", "tol", "start", "sim_options", *problem_args):
+            raise ParameterError("--option", key, "is not a method option: use its own flag "
+                                 f"(--{key.replace('_', '-')})")
     workers = _parse_workers(args.workers)
     if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
         check_folder("--plot", args.plot)
@@ -531,9 +592,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
-                      lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
-                      sim_options=sim_options(args), **options)
+                      **problem_args, **starts, sim_options=sim_options(args), **options)
     except ParameterError as exc:
+        if exc.key in _SWEEP_FLAGS:
+            raise ParameterError(_SWEEP_FLAGS[exc.key], exc.value, exc.rule) from None
         if exc.key in _SWEEP_KEYS:
             raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
                                  else exc.value, exc.rule) from None
@@ -559,7 +621,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         plots, note = sweep_figures(table, p, writable_folder("--plot", args.plot), args.fmt)
     code = EXIT_OK if table.all_converged else EXIT_FAILED
     if args.json:
-        doc = {"out": str(out), "grid": table.grid, "method": args.method,
+        doc = {"out": str(out), "grid": table.grid, "problem": table.problem,
+               "free": table.free, "method": args.method,
                "n_points": len(table), "n_converged": table.n_converged,
                "n_failed": table.n_failed, "n_resumed": table.n_resumed,
                "n_computed": table.n_computed, "all_converged": table.all_converged,
@@ -581,7 +644,9 @@ def cmd_sweep(args: argparse.Namespace) -> int:
              + (f"; {table.n_resumed} kept from the CSV" if table.n_resumed else "")),
             ("out", str(out))]
     conv = [r for r in table if r["converged"]]
-    if conv:
+    if conv and cycle:
+        rows.extend(_cycle_sweep_rows(table, conv))
+    elif conv:
         lams = [r["lam"] for r in conv]
         rows.append(("lam", f"{min(lams):.6g} .. {max(lams):.6g}"))
         if p.c_e > 0 or any(k == "c_e" for k in table.grid):
@@ -598,6 +663,86 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                                       f": {r['message']}"))
     print_summary(rows)
     return code
+
+
+def _cmd_compare_cycle(args: argparse.Namespace) -> int:
+    """``linear-engine compare --problem cycle``: every cycle design method side by side."""
+    from .cycle_comparison import compare_cycle
+    from .cycle_solvers import DEFAULT_CYCLE_TOL
+    from .plotting.sweep_maps import PARAM_UNITS
+
+    p = load_params(args)
+    num = lambda key, text: None if text is None else parse_float(key, text)
+    tol = num("tol", args.tol)
+    free = "c_e" if args.free is None else args.free
+    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
+    c = compare_cycle(p, free=free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
+                      lam0=num("lam0", args.lam0), start=num("start", args.start),
+                      tol=DEFAULT_CYCLE_TOL if tol is None else tol, options=sim_options(args))
+    plot_file = None
+    if plot_dir is not None:
+        from .plotting.cycle_convergence import cycle_convergence_figure
+        plot_file = cycle_convergence_figure(c, plot_dir / "cycle_convergence", args.fmt)
+    code = EXIT_OK if c.all_converged else EXIT_FAILED
+    if args.json:
+        doc = c.to_dict()
+        if plot_file is not None:
+            doc["plot"] = str(plot_file)
+        print_json(doc, p)
+        return code
+    unit = PARAM_UNITS.get(free, "")
+    print(f"preset {args.preset}: the periodic cycle's lam and {free} with x_L = {c.x_l:g} m, "
+          f"x_R = {c.x_r:g} m, tol = {c.tol:g} m")
+    head = ("method", "lam", f"{free} {unit}".strip(), "|residual| m", "invariant", "iter",
+            "n_sim", "time ms", "cause")
+    if c.has_reference:
+        head = head[:3] + ("|lam/lam*-1|", f"|{free}/{free}*-1|") + head[3:]
+    rows = [head]
+    for r in c.results:
+        res = max((abs(v) for v in r.residual), default=math.nan)
+        value = math.nan if r.free_value is None else r.free_value
+        cells = [r.method, f"{r.lam:.12f}", f"{value:.10g}"]
+        if c.has_reference:
+            cells += [f"{e:.1e}" for e in c.errors(r)]
+        cells += [f"{res:.1e}", f"{c.invariant_error(r):.1e}", str(r.iterations), str(r.n_sim),
+                  f"{r.time_s * 1e3:.1f}", r.cause]
+        rows.append(tuple(cells))
+    widths = [max(len(row[i]) for row in rows) for i in range(len(head))]
+    for row in rows:
+        print("  ".join(cell.rjust(w) if i else cell.ljust(w)
+                        for i, (cell, w) in enumerate(zip(row, widths))))
+    print("invariant: (E_e + E_cf + 2 f_f (x_R - x_L)) / (q_in (1 - ((x_m + x_L)/(x_m + x_R))"
+          "^(n-1))) - 1, exact at periodicity (docs/cycle.md)")
+    if c.has_reference:
+        print(f"closed-form reference: lam* = {c.lam_ref:.13g}, {free}* = {c.free_ref:.13g} "
+              f"{unit} (the invariant and the stroke's lam*, docs/reference.md)")
+    spread = c.spread
+    if math.isfinite(spread[0]):
+        print(f"spread between the converged methods: lam {spread[0]:.1e}, {free} "
+              f"{spread[1]:.1e} (relative)")
+    for r in c.results:
+        if not r.converged:
+            print(f"{r.method}: {r.message}")
+    if plot_file is not None:
+        print(f"convergence figure: {plot_file}")
+    return code
+
+
+def _cycle_sweep_rows(table, conv: Sequence[dict]) -> list[tuple[str, str]]:
+    """The summary's ranges over the converged points of a cycle sweep."""
+    from .plotting.sweep_maps import PARAM_UNITS
+
+    def span(key, unit=""):
+        vals = [r[key] for r in conv if math.isfinite(r[key])]
+        return (f"{min(vals):.6g} .. {max(vals):.6g}" + (f" {unit}" if unit else "")) \
+            if vals else "-"
+    free = table.free
+    unstable = sum(not r["stable"] for r in conv)
+    return [("lam", span("lam")), (free, span(free, PARAM_UNITS.get(free, ""))),
+            ("frequency", span("frequency", "Hz")), ("power", span("power", "W")),
+            ("efficiency", span("efficiency")),
+            ("mu", span("mu") + (f" ({unstable} unstable, |mu| >= 1)" if unstable
+                                 else " (all stable)"))]
 
 
 # -- cycle ------------------------------------------------------------------------
@@ -621,8 +766,8 @@ def _cycle_parser(sub, common) -> None:
                     help="find the operating point at --lam instead of a design")
     sp.add_argument("--lam", default=None, metavar="L", help="bore scale (--operating-point)")
     sp.add_argument("--method", default="newton", metavar="M",
-                    help="newton, ipopt, shooting or scipy; march too with --operating-point "
-                         "(default newton)")
+                    help="newton, ipopt, shooting, collocation or scipy; march too with "
+                         "--operating-point (default newton)")
     sp.add_argument("--tol", default=None, metavar="T",
                     help="tolerance on the turning points, m (default 1e-12)")
     sp.add_argument("--plot", metavar="DIR",

@@ -8,11 +8,19 @@ serves every parameter set, ``lam`` and horizon.
 
 The turning point is found without integrator events (docs/numerics.md):
 integrate on a grid until ``v`` changes sign from + to -, then Newton on the
-time ``d`` after the last grid point where ``v > 0`` (``dv/dt = F/m_s`` is
-known from the state, so each step is one short integration), and a final
-Taylor correction that needs no integration. ``dx_max/dlam`` comes from the
-energy balance at the turn, with quadratures of the kickback work and of the
-load energy's sensitivity.
+time ``d`` after the last output where ``v > 0`` (``dv/dt = F/m_s`` is known
+from the state, so each step is one short integration; from the chunk's end
+when the turn lies just past it), and a final Taylor correction that needs
+no integration. The first chunk ends 15% past the expected turning time (a
+nearby ``lam``'s, or an estimate).
+
+No quadratures: the work of every position force is closed form in ``x``,
+so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
+load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
+from the closed-form kickback work and ``dE_v/dlam = int 2 (c_e + c_f) v Sv
+dt`` (a quadrature, integrated only when ``c_e + c_f > 0``; ``E_v`` the
+work of the velocity-proportional forces, of which the load's share
+``c_e / (c_e + c_f)`` is ``energy_out``).
 
 Where a stroke cannot be resolved in double precision it is reported, not
 integrated: a turn within ``HEAD_GAP x_m`` of the kickback head, a start that
@@ -25,6 +33,7 @@ import dataclasses
 import functools
 import math
 import re
+import types
 
 import casadi as ca
 import numpy as np
@@ -33,7 +42,7 @@ from . import model
 from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable, creep_error,
                      free_stroke_reaches_head, free_work, head_error, rest_point, stiffness)
 from .params import (EngineParams, ParameterError, check_finite_forces, check_int,
-                     check_positive, kick_head)
+                     check_positive, kick_head, kick_index)
 
 __all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
 
@@ -130,10 +139,14 @@ class SimResult:
 
 # -- the integrator --------------------------------------------------------
 # Scaled state y = [x/x_m, v*T/x_m, Sx/x_m, Sv*T/x_m] over tau in [0, 1]:
-# every component is O(1) and the horizon T is a parameter.
+# every component is O(1) and the horizon T is a parameter. With a load (or
+# viscous friction) and sensitivities one quadrature accumulates dE_v/dlam =
+# int 2 (c_e + c_f) v Sv dt, J; everything else the turn needs follows from
+# the energy balance in closed form (see _balance).
 
-@functools.lru_cache(maxsize=8)
-def _integrator(opts: SimOptions):
+def _ode(opts: SimOptions, load: bool):
+    """``(y, par, dy/dtau, quad)`` of one scaled stroke, ``par = [lam, T, EngineParams
+    values]``; ``quad`` (None without it) is ``d/dtau`` of ``dE_v/dlam``, J."""
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
@@ -145,15 +158,44 @@ def _integrator(opts: SimOptions):
     unscale = ca.vertcat(P.x_m, P.x_m / T)
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
-                        ca.vertcat(unscale * y[:2], unscale * y[2:]))
-    x, v, sv = P.x_m * y[0], P.x_m * y[1] / T, P.x_m * y[3] / T
-    # Quadratures (d/dt): the load power c_e v^2 (energy_out); the kickback
-    # work at lam = 1, A P_r v; and the load energy's derivative in lam,
-    # 2 c_e v Sv. The last two give dx_max/dlam from the energy balance.
-    dae = {"x": y, "p": ca.vertcat(lam, T, pvec), "ode": dyn,
-           "quad": T * ca.vertcat(P.c_e * v ** 2, model.area(P) * model.pressure_kick(P, x) * v,
-                                  2 * (P.c_e + P.c_f) * v * sv)}
-    grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
+                        ca.vertcat(unscale * y[:2], unscale * y[2:4]))
+    quad = None
+    if load and opts.sensitivities:
+        # the velocity-proportional forces (load, viscous friction) alike
+        v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
+        quad = T * 2 * (P.c_e + P.c_f) * v * sv
+    return y, ca.vertcat(lam, T, pvec), dyn, quad
+
+
+# dE_v/dlam is a CVODES quadrature (not error-controlled, so it does not
+# change the steps): as a fifth state it measured faster (0.75 against 1.15
+# ms a grid pass with a load) but moved x_max by ~1e-13 m through the steps
+# its error weight chose, which the solvers' tests at tol = 1e-12 m (and the
+# tolerance schedule's error estimates) did not bear.
+
+def _rows(opts: SimOptions, load: bool) -> int:
+    """Rows of a stroke's physical state: ``x, v, Sx, Sv`` (and ``dE_v/dlam``)."""
+    return 5 if load and opts.sensitivities else 4
+
+
+@functools.lru_cache(maxsize=32)
+def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
+    """The grid and end-point integrators of one stroke, or of ``copies`` stacked
+    strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
+    y, par, dyn, quad = _ode(opts, load)
+    if copies > 1:
+        outs = [dyn] if quad is None else [dyn, quad]
+        one = ca.Function("stroke_rhs", [y, par], outs)
+        ny, npar = y.numel(), par.numel()
+        y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
+        mapped = one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies))
+        mapped = mapped if isinstance(mapped, (list, tuple)) else [mapped]
+        dyn = ca.vec(mapped[0])
+        quad = None if quad is None else ca.vec(mapped[1])
+    dae = {"x": y, "p": par, "ode": dyn}
+    if quad is not None:
+        dae["quad"] = quad
+    grid = _grid(opts.n_grid)
     cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
           "linear_multistep_method": opts.method,
           "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
@@ -172,6 +214,23 @@ def _integrator(opts: SimOptions):
             ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), grid)
 
 
+#: The first chunk ends at ``_LEAD`` times the expected turning time, so that
+#: the turn lies in its uniform grid and Newton integrates the stiff bounce
+#: afresh from the grid point before it. Ending nearer the turn (1.03, 1.08,
+#: with dense outputs there and the turn from their quintic interpolant: one
+#: integration a stroke) put x_max farther from the closed form (over 196
+#: strokes of five cases, largest error 1.2e-13 and 1.4e-13 m against 8.5e-14
+#: m; near paper-bdc's root 4.2e-14 and 4.8e-14 m rms against 2.5e-14 m),
+#: and the tolerance schedule's error estimate (a coarser level against the
+#: decisive one) no longer matched the decisive level's true error.
+_LEAD = 1.15
+
+
+def _grid(n_grid: int) -> np.ndarray:
+    """Output times in ``(0, 1]``."""
+    return np.linspace(0.0, 1.0, n_grid + 1)[1:]
+
+
 @functools.lru_cache(maxsize=64)
 def _values(p: EngineParams) -> list:
     """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
@@ -186,28 +245,35 @@ class _Stroke:
 
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
-        self.pv = _values(p)
-        self.I, self.I_end, self.frac = _integrator(opts)
+        self.load = p.c_e + p.c_f > 0        # velocity-proportional forces
+        self.I, self.I_end, self.frac = _integrator(opts, self.load)
+        self.ny = _rows(opts, self.load)
+        self.par = None             # the parameter vector as one DM (run sets its T)
         self.calls = 0
-        self.w0 = np.array([p.x0, 0.0, 0.0, 0.0])
+        self.w0 = self.start = np.zeros(self.ny)
+        self.start[0] = p.x0
 
     def accel(self, x, v):
         return float(model.force(self.p, x, v, self.lam)) / self.p.m_s
 
-    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
-        """Integrate from physical ``w0 = [x, v, Sx, Sv]`` over ``T`` seconds.
-
-        Returns times (n_grid,), states (4, n_grid) and the quadratures
-        (3, n_grid: load energy, kickback work at lam = 1, d(load energy)/dlam)
-        accumulated from ``w0`` on the output grid, or at the end only
-        (``end_only``).
-        """
+    def scale(self, T: float) -> np.ndarray:
         xm = self.p.x_m
-        sc = np.array([xm, xm / T, xm, xm / T])
+        return np.array([xm, xm / T, xm, xm / T])
+
+    def run(self, w0: np.ndarray, T: float, end_only: bool = False):
+        """Integrate from physical ``w0 = [x, v, Sx, Sv(, dE_load/dlam)]`` over ``T`` seconds.
+
+        Returns times (n_grid,) and states (ny, n_grid) on the output grid,
+        or at the end only (``end_only``).
+        """
+        sc = self.scale(T)
         self.calls += 1
         self.w0 = w0                # the last state integrated from (for failure reports)
+        if self.par is None:
+            self.par = ca.DM([self.lam, T] + _values(self.p))
+        self.par[1] = T
         try:
-            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=[self.lam, T] + self.pv)
+            r = (self.I_end if end_only else self.I)(x0=w0[:4] / sc, p=self.par)
         except RuntimeError as exc:
             m = _CV_FLAG.search(str(exc))
             reason = m.group(0) if m else str(exc).splitlines()[-1]
@@ -216,9 +282,11 @@ class _Stroke:
                            "within one chunk of the stroke)")
             raise IntegrationError(self.lam, reason) from None
         w = np.array(r["xf"]) * sc[:, None]
+        if self.ny > 4:                 # the quadrature, accumulated from w0's
+            w = np.vstack((w, w0[4] + np.array(r["qf"])))
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
-        return (T if end_only else T * self.frac), w, np.array(r["qf"])
+        return (T if end_only else T * self.frac), w
 
 
 def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> float:
@@ -236,8 +304,25 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
     return math.sqrt(2 * p.m_s * d * fe / (f0 * s)) + math.sqrt(2 * p.m_s * d * f0 / (fe * s))
 
 
+
+
 def _t_estimate(p: EngineParams, lam: float) -> float:
-    """A rough stroke time, s, for the first chunk's horizon (load ignored).
+    """A rough stroke time, s, for the first chunk's horizon: see :func:`_t_estimates`."""
+    return float(_t_estimates(p, lam)[0])
+
+
+def _stacked(ps: list) -> types.SimpleNamespace:
+    """Parameter sets as one namespace of ``(N, 1)`` arrays, for the model's forces."""
+    values = np.array([_values(q) for q in ps], dtype=float)
+    return types.SimpleNamespace(**{k: values[:, i:i + 1]
+                                    for i, k in enumerate(EngineParams.keys())})
+
+
+def _t_estimates(p, lam) -> np.ndarray:
+    """Rough stroke times, s (load ignored; nan where the estimate finds no turn).
+
+    ``p`` is one EngineParams (``lam`` a number) or :func:`_stacked` parameter
+    sets (``lam`` an ``(N, 1)`` array): one NumPy pass for all.
 
     The work ``W(x) = int F dx`` by the trapezoid rule on a grid dense near
     the kickback head, its first root ``x_e``, then ``t = int dx / v`` with
@@ -245,18 +330,29 @@ def _t_estimate(p: EngineParams, lam: float) -> float:
     which removes the ``1/sqrt`` ends. Measured within a few % of the stroke
     time; the answer does not depend on it, only the cost.
     """
-    u = np.linspace(0.0, 1.0, 257)
-    x = p.x0 + (kick_head(p) - p.x0) * (1.0 - (1.0 - u) ** 2 * (1 - 1e-9) - 1e-9)
+    x = p.x0 + (kick_head(p) - p.x0) * _EST_G             # (N, 257)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
-    w = np.concatenate(([0.0], np.cumsum(0.5 * (f[1:] + f[:-1]) * np.diff(x))))
-    j = int(np.argmax(w[1:] <= 0)) + 1
-    if w[j] > 0:
-        return math.nan
-    x_e = x[j - 1] + (x[j] - x[j - 1]) * w[j - 1] / (w[j - 1] - w[j])
-    th = (np.arange(32) + 0.5) * math.pi / 32
-    xs = p.x0 + (x_e - p.x0) * (1 - np.cos(th)) / 2
-    ws = np.maximum(np.interp(xs, x, w), 1e-300)
-    return float(np.sum((x_e - p.x0) / 2 * np.sin(th) / np.sqrt(2 * ws / p.m_s)) * math.pi / 32)
+    w = np.zeros(x.shape)
+    np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=1, out=w[:, 1:])
+    rows = np.arange(x.shape[0])[:, None]
+    j = np.argmax(w[:, 1:] <= 0, axis=1)[:, None] + 1
+    w0, w1, xa, xb = w[rows, j - 1], w[rows, j], x[rows, j - 1], x[rows, j]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_e = xa + (xb - xa) * w0 / (w0 - w1)
+        xs = p.x0 + (x_e - p.x0) * _EST_C
+        # W at xs, linear in x between grid points: xs's grid index from the grid's formula
+        g = np.clip((xs - p.x0) / (kick_head(p) - p.x0), 0.0, _EST_G[0, -1])
+        k = np.clip((256 * (1 - np.sqrt((1 - 1e-9 - g) / (1 - 1e-9)))).astype(int), 0, 255)
+        xk, xk1, wk, wk1 = x[rows, k], x[rows, k + 1], w[rows, k], w[rows, k + 1]
+        ws = np.maximum(wk + (wk1 - wk) * (xs - xk) / (xk1 - xk), 1e-300)
+        t = (x_e[:, 0] - np.ravel(p.x0) * np.ones(len(x_e))) / 2 * \
+            np.sum(_EST_S / np.sqrt(2 * ws / p.m_s), axis=1) * math.pi / 32
+    return np.where(w1[:, 0] <= 0, t, math.nan)
+
+
+_EST_G = (1.0 - (1.0 - np.linspace(0.0, 1.0, 257)) ** 2 * (1 - 1e-9) - 1e-9)[None, :]
+_EST_TH = (np.arange(32) + 0.5) * math.pi / 32
+_EST_C, _EST_S = (1 - np.cos(_EST_TH)) / 2, np.sin(_EST_TH)
 
 
 def _hermite_root(h, v0, a0, v1, a1):
@@ -307,9 +403,62 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         :func:`check_resolvable`).
     """
     check_positive("lam", lam)
-    lam = float(lam)
+    plan = _plan(p, float(lam), options or SimOptions(), t_guess)
+    if isinstance(plan, SimResult):
+        return plan
+    st = plan.st
+    try:
+        request = next(plan.steps)
+        while True:
+            request = plan.steps.send(st.run(*request))
+    except StopIteration as done:
+        return done.value
+    except IntegrationError as exc:
+        raise plan.explain(exc) from None
+
+
+@dataclasses.dataclass
+class _Plan:
+    """A moving stroke before it is integrated: its steps, and how to explain a failure.
+
+    ``steps`` is a generator that yields integration requests ``(w0, T,
+    end_only)`` (see :meth:`_Stroke.run`), is sent their ``(t, w)`` and
+    returns the SimResult: :func:`simulate` serves the requests one by one,
+    :func:`linear_engine.batch.simulate_many` many strokes' at once.
+    """
+
+    st: "_Stroke"
+    steps: object
+    free_passes: bool
+    rest: tuple | None
+    x_head: float
+
+    def explain(self, exc: IntegrationError) -> IntegrationError:
+        """The failure as the user should see it.
+
+        A failure from a state whose load-free continuation runs into the
+        head, or near a rest point the load (nearly) critically damps, is
+        reported as that: the stroke has no resolvable turning point.
+        """
+        if exc.x_limit is not None:
+            return exc
+        p, lam, rest = self.st.p, self.st.lam, self.rest
+        x, v = self.st.w0[:2]
+        if self.free_passes and 0.5 * p.m_s * v ** 2 + free_work(p, lam, self.x_head) \
+                - free_work(p, lam, x) > 0:
+            return head_error(p, lam, f" (CVODES: {exc.reason})")
+        if rest is not None and rest[2] >= NEAR_CRITICAL * rest[3] \
+                and abs(x - rest[0]) <= 1e-2 * (p.x_m - abs(rest[0])):
+            return creep_error(p, lam, rest, f" ({exc.reason})")
+        return exc
+
+
+def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
+    """The checks before integrating: the flat branch's SimResult, or a :class:`_Plan`.
+
+    Raises what :func:`simulate` raises before it integrates.
+    """
     check_finite_forces(p, lam)
-    opts = options or SimOptions()
     f0 = float(model.force(p, p.x0, 0.0, lam))
     if f0 <= 0:
         return SimResult(lam, p.x0, 0.0, 0.0, 0.0, False, np.zeros(1), np.array([p.x0]),
@@ -322,24 +471,24 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     free_passes = free_stroke_reaches_head(p, lam)
     if free_passes and p.c_e + p.c_f == 0:
         raise head_error(p, lam)
-    rest = rest_point(p, lam)
+    rest = None if _underdamped(p, lam) else rest_point(p, lam)
     st = _Stroke(p, lam, opts)
-    try:
-        return _stroke(st, t_guess, f0, x_head, rest)
-    except IntegrationError as exc:
-        if exc.x_limit is not None:
-            raise
-        # A failure from a state whose load-free continuation runs into the
-        # head, or near a rest point the load (nearly) critically damps, is
-        # reported as that: the stroke has no resolvable turning point.
-        x, v = st.w0[:2]
-        if free_passes and 0.5 * p.m_s * v ** 2 + free_work(p, lam, x_head) \
-                - free_work(p, lam, x) > 0:
-            raise head_error(p, lam, f" (CVODES: {exc.reason})") from None
-        if rest is not None and rest[2] >= NEAR_CRITICAL * rest[3] \
-                and abs(x - rest[0]) <= 1e-2 * (p.x_m - abs(rest[0])):
-            raise creep_error(p, lam, rest, f" ({exc.reason})") from None
-        raise
+    return _Plan(st, _stroke(st, t_guess, f0, x_head, rest), free_passes, rest, x_head)
+
+
+def _underdamped(p: EngineParams, lam: float) -> bool:
+    """Whether the load lies below ``NEAR_CRITICAL`` of the critical load at any
+    rest point, decided without finding it (then :func:`rest_point` changes
+    nothing: it is only consulted for loads near or above critical).
+
+    At a rest point ``x_eq`` the push equals ``kick + f_f >= kick``, so the
+    stiffness there, ``n push / (x_m + x) + n_r kick / (x_mr - x)``, is ``>=
+    min(n, n_r) kick(x_eq) 4 / (x_m + x_mr) >= min(n, n_r) kick(x0) 4 / (x_m +
+    x_mr)`` (the kickback force grows with ``x``).
+    """
+    kick0 = -float(model.force_terms(p, p.x0, 0.0, lam)["kick"])
+    k_low = 4.0 * min(p.n, kick_index(p)) * kick0 / (p.x_m + kick_head(p))
+    return p.c_e + p.c_f < NEAR_CRITICAL * 2.0 * math.sqrt(k_low * p.m_s)
 
 
 def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
@@ -351,94 +500,190 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     """
     p, lam, opts = st.p, st.lam, st.opts
     N = opts.n_grid
-    w_start = np.array([p.x0, 0.0, 0.0, 0.0])
-    # Horizon of the first chunk: a little beyond the guess, or the estimate.
-    # A guess far below the stroke time would start with many short chunks,
-    # whose restarts lost accuracy in a fast start near the left head (x_max
-    # 5e-10 m off with t_guess = 1e-7 s for a 6 ms stroke): at least a
-    # quarter of the estimate, then.
-    estimate = _t_estimate(p, lam)
-    if t_guess and t_guess > 0 and math.isfinite(estimate) and estimate > 0:
-        t_guess = max(t_guess, 0.25 * estimate)
-    if not (t_guess and t_guess > 0):
-        t_guess = estimate
-        if not math.isfinite(t_guess) or t_guess <= 0:
-            # A free flight, or for a stroke too short for the estimate's grid
-            # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
-            # oscillation about the rest point: the free flight alone put the
-            # horizon at ~1e6 such periods and CVODES ran out of steps.
-            t_guess = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
-                          math.pi * math.sqrt(p.m_s / stiffness(p, lam, p.x0)))
-    T0 = 1.15 * t_guess
+    # The first chunk ends at the guess (a nearby lam's turning time) or at the
+    # estimate: near the turn, which then lies inside its last grid steps or
+    # just beyond its end (see _turn_after). A guess far below the stroke time
+    # would start with many short chunks, whose restarts lost accuracy in a
+    # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
+    # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
+    # estimate (only computed then).
+    estimate = None if t_guess and t_guess > 0 else _t_estimate(p, lam)
+    T0 = _LEAD * (t_guess if estimate is None else estimate)
+    if not math.isfinite(T0) or T0 <= 0:
+        # A free flight, or for a stroke too short for the estimate's grid
+        # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
+        # oscillation about the rest point: the free flight alone put the
+        # horizon at ~1e6 such periods and CVODES ran out of steps.
+        T0 = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
+                 math.pi * math.sqrt(p.m_s / stiffness(p, lam, p.x0)))
+    # Overdamped or nearly so at the rest point: no extrapolation past a chunk
+    # (v decays there without a turn; the chunks' creep test decides).
+    extrapolate = rest is None or rest[2] < NEAR_CRITICAL * rest[3]
     for _attempt in range(8):
-        ts, ws, es = [np.zeros(1)], [w_start[:, None]], [np.zeros((3, 1))]
-        t_off, e_off, w0, T = 0.0, np.zeros((3, 1)), w_start, T0
-        for _chunk in range(60):
-            t, w, e = st.run(w0, T)
-            if np.max(w[0]) > x_head:
-                raise head_error(p, lam)
-            ts.append(t_off + t); ws.append(w); es.append(e_off + e)
-            down = np.nonzero(w[1] <= 0)[0]
-            if down.size:
-                break
-            if rest is not None and rest[1] > 0:
-                short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
-                if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
-                    raise creep_error(p, lam, rest)
-            t_off, e_off, w0, T = t_off + T, e_off + e[:, -1:], w[:, -1], 2 * T
-        else:
-            raise IntegrationError(lam, "no turning point found (v stayed > 0)")
-        t, w, e = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(es, axis=1)
-        k = np.nonzero(w[1, 1:] <= 0)[0][0]            # last point with v > 0 (0 is the start)
+        t, w, beyond = yield from _chunks(st, T0, x_head, rest, extrapolate)
+        # (a guess below a quarter of the stroke took at least three chunks)
+        if estimate is None and w.shape[1] > 2 * len(st.frac) + 1 and \
+                T0 < 0.25 * (estimate := _t_estimate(p, lam)):
+            T0 = estimate                   # a guess far too short: start again
+            continue
+        k = w.shape[1] - 1 if beyond is not None else int(np.nonzero(w[1, 1:] <= 0)[0][0])
         # A first chunk coarser than the stroke could hide an earlier turn.
-        t_lb = _t_lower_bound(p, lam, w[0, k + 1], f0)
+        t_lb = _t_lower_bound(p, lam, w[0, min(k + 1, w.shape[1] - 1)], f0)
         if T0 / N <= 0.5 * t_lb:
             break
-        T0 = 0.25 * N * t_lb
+        T0 = 0.25 * N * t_lb        # (then the turn lies in the uniform part: Newton finds it)
     else:
         raise IntegrationError(lam, "turning point bracket did not settle")
-
-    # Safeguarded Newton on the time d after grid point k where v = 0: the
-    # bounce off a stiff gas spring (lam near lam_min) is too abrupt for
-    # plain Newton, so keep the bracket [lo, hi] and bisect when Newton leaves it.
-    wk, tk, ek = w[:, k], t[k], e[:, k]
-    lo, hi = 0.0, t[k + 1] - tk
-    d = _hermite_root(hi, wk[1], st.accel(*wk[:2]), w[1, k + 1], st.accel(*w[:2, k + 1]))
-    for _newton in range(100):
-        _, wd, ed = st.run(wk, d, end_only=True)
-        x, v, _, sv = wd[:, -1]
-        a = st.accel(x, v)
-        delta = -v / a if a < 0 else math.inf
-        # Finish with a second-order Taylor step to v = 0 once it is short.
-        # Its error in x is about n (a delta^2)^2 / g, g the distance to the
-        # nearer head (over which the force changes), so require a delta^2 <<
-        # g as well as a short time: near a stiff wall the old stop on a
-        # slowly shrinking delta put x_max 3e-10 m off (n = 1.05, lam = 0.315
-        # on paper-eq3, 20% of the gap to the head).
-        gap = min(kick_head(p) - x, p.x_m + x)
-        if abs(delta) <= 1e-6 * (tk + d) and abs(a) * delta ** 2 <= 1e-6 * gap:
-            break
-        lo, hi = (d, hi) if v > 0 else (lo, d)
-        d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
-    else:
-        raise IntegrationError(lam, "Newton on the turning time did not converge")
-    t_turn = tk + d + delta
+    x, v, a, sv, wd, t_turn, delta = yield from _newton_on_time(st, t, w, k, beyond)
     x_max = x + v * delta + 0.5 * a * delta ** 2
     if x_max > x_head:
         raise head_error(p, lam)
-    # dx_max/dlam from the energy balance at the turn, 0 = W(x_max; lam) -
-    # f_f (x_max - x0) - E_load(lam), differentiated in lam:
-    #     dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_load/dlam) / F(x_max)
-    # with W_kick and dE_load/dlam = int 2 c_e v Sv dt from the quadratures.
-    # Sx(t_turn) is the same number in exact arithmetic, but near the head
-    # Sx falls from O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of
-    # its value (n = 1.05; x0 near -x_m); this quotient kept 1e-8.
-    q = ek + ed[:, -1]
-    w_kick = q[1] + float(model.area(p) * model.pressure_kick(p, x)) * (x_max - x)
-    de_dlam = q[2] + 2 * (p.c_e + p.c_f) * v * sv * delta
-    dx = (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam)) \
-        if opts.sensitivities else math.nan
-    keep = t < tk + d + delta
-    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(ek[0] + ed[0, -1]), True,
+    energy, dx = _balance(st, x_max, x, v, sv, wd, delta)
+    keep = t < t_turn
+    return SimResult(lam, float(x_max), float(t_turn), float(dx), float(energy), True,
                      np.append(t[keep], t_turn), np.append(w[0, keep], x_max),
                      np.append(w[1, keep], 0.0), st.calls)
+
+
+def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
+    """Integrate grid chunks from the start until ``v`` changes sign, or until a
+    chunk ends just short of the turn (``extrapolate``).
+
+    Returns ``(t, w, beyond)``: times and states on the grid from ``t = 0``, and
+    ``beyond``, the estimated time from the last grid point to the turn when
+    the turn lies just past it (None when ``v <= 0`` at some grid point).
+    """
+    p, lam = st.p, st.lam
+    ts, ws = [np.zeros(1)], [st.start[:, None]]
+    t_off, w0, T = 0.0, st.start, T0
+    for _chunk in range(60):
+        t, w = yield w0, T, False
+        if np.max(w[0]) > x_head:
+            raise head_error(p, lam)
+        ts.append(t_off + t)
+        ws.append(w)
+        if np.any(w[1] <= 0):
+            return np.concatenate(ts), np.concatenate(ws, axis=1), None
+        if extrapolate:
+            h = t[-1] - t[-2]
+            d = _turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]),
+                            1.0 + 4 * T / st.opts.n_grid / h)
+            if d is not None:
+                return np.concatenate(ts), np.concatenate(ws, axis=1), d
+        if rest is not None and rest[1] > 0:
+            short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
+            if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
+                raise creep_error(p, lam, rest)
+        # The next chunk: to past the turn as v / |dv/dt| extrapolates it
+        # (the spring stiffens: the turn comes sooner), at most twice as long.
+        a = st.accel(*w[:2, -1])
+        t_off, w0 = t_off + T, w[:, -1]
+        T = min(2 * T, max(T / 8, 1.25 * w[1, -1] / -a)) if a < 0 else 2 * T
+    raise IntegrationError(lam, "no turning point found (v stayed > 0)")
+
+
+def _turn_after(h, v0, a0, v1, a1, s_max) -> float | None:
+    """Time after the end of a step of length ``h`` (``v0, v1 > 0``) to the root of
+    the step's cubic Hermite interpolant of ``v`` extended beyond it, if that
+    root lies within ``(s_max - 1) h`` (four uniform grid steps) with ``v``
+    falling; else None.
+    """
+    if not a1 < 0:
+        return None
+    c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
+    c1 = h * a0                     # v(s h) = c3 s^3 + c2 s^2 + c1 s + v0
+    s = 1.0 - v1 / (a1 * h)         # the linear extrapolation, then Newton
+    for _ in range(20):
+        f = ((c3 * s + c2) * s + c1) * s + v0
+        df = (3 * c3 * s + 2 * c2) * s + c1
+        if not df < 0:
+            return None
+        step = f / df
+        s -= step
+        if not 1.0 < s <= s_max:
+            return None
+        if abs(step) <= 1e-15 * s:
+            break
+    return (s - 1.0) * h
+
+
+def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
+    """Safeguarded Newton on the time ``d`` after grid point ``k`` where ``v = 0``.
+
+    ``beyond`` None: the turn lies in ``(t[k], t[k + 1])``; else ``k`` is the
+    last grid point and ``beyond`` the estimated ``d``. The bounce off a stiff
+    gas spring (lam near lam_min) is too abrupt for plain Newton, so keep the
+    bracket ``[lo, hi]`` and bisect when Newton leaves it (past the last grid
+    point ``hi`` is unknown until a step passes the turn: double until then).
+    Each step is one short integration; a grid point already close enough
+    to the turn for the final Taylor step needs none.
+
+    Returns ``(x, v, a, sv, state, t_turn, delta)``: the state at ``t_turn -
+    delta`` (and ``a = dv/dt`` there) from which a second-order Taylor step
+    ``delta`` reaches ``v = 0``.
+    """
+    p = st.p
+    wk, tk = w[:, k], t[k]
+    acc = {j: st.accel(*w[:2, j]) for j in ((k,) if beyond is not None else (k, k + 1))}
+    if beyond is None:
+        lo, hi = 0.0, t[k + 1] - tk
+        d = _hermite_root(hi, wk[1], acc[k], w[1, k + 1], acc[k + 1])
+        near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
+    else:
+        lo, hi, d, near = 0.0, math.inf, beyond, (k,)
+    for j in near:                  # a grid point within the Taylor step of the turn
+        x, v, a = w[0, j], w[1, j], acc[j]
+        delta = -v / a if a < 0 else math.inf
+        if _taylor_close(p, t[j], x, a, delta):
+            return x, v, a, w[3, j], w[:, j], t[j] + delta, delta
+    for _newton in range(100):
+        _, wd = yield wk, d, True
+        wd = wd[:, -1]
+        x, v, sv = wd[0], wd[1], wd[3]
+        a = st.accel(x, v)
+        delta = -v / a if a < 0 else math.inf
+        if _taylor_close(p, tk + d, x, a, delta):
+            return x, v, a, sv, wd, tk + d + delta, delta
+        lo, hi = (d, hi) if v > 0 else (lo, d)
+        if lo < d + delta < hi:
+            d = d + delta
+        else:
+            d = 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
+    raise IntegrationError(st.lam, "Newton on the turning time did not converge")
+
+
+def _taylor_close(p, t, x, a, delta) -> bool:
+    """Whether the second-order Taylor step ``delta`` from ``(t, x)`` is accurate.
+
+    Its error in x is about n (a delta^2)^2 / g, g the distance to the nearer
+    head (over which the force changes), so require a delta^2 << g as well as a
+    short time: near a stiff wall a stop on a slowly shrinking delta alone put
+    x_max 3e-10 m off (n = 1.05, lam = 0.315 on paper-eq3, 20% of the gap to
+    the head).
+    """
+    gap = min(kick_head(p) - x, p.x_m + x)
+    return abs(delta) <= 1e-6 * (t + delta) and abs(a) * delta ** 2 <= 1e-6 * gap
+
+
+def _balance(st: "_Stroke", x_max, x, v, sv, wd, delta) -> tuple[float, float]:
+    """``(energy_out, dx_max/dlam)`` from the energy balance at the turn.
+
+    ``0 = W(x_max; lam) - E_v`` (``W`` the closed-form work of the position
+    forces and friction, :func:`free_work`; ``E_v = int (c_e + c_f) v^2 dt``
+    the work of the velocity-proportional forces) gives the load's energy,
+    ``c_e / (c_e + c_f) E_v``, and differentiated in lam
+        dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_v/dlam) / F(x_max)
+    with ``dE_v/dlam = int 2 (c_e + c_f) v Sv dt`` from the quadrature. ``Sx(t_turn)``
+    is the same number in exact arithmetic, but near the head Sx falls from
+    O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of its value (n = 1.05;
+    x0 near -x_m); this quotient kept 1e-8.
+    """
+    p, lam = st.p, st.lam
+    # The viscous friction c_f v and the load c_e v share the dissipated work
+    # in proportion: both are int c v^2 dt.
+    energy = p.c_e / (p.c_e + p.c_f) * free_work(p, lam, x_max) if p.c_e > 0 else 0.0
+    if not st.opts.sensitivities:
+        return energy, math.nan
+    w_kick = free_work(p, 0.0, x_max) - free_work(p, 1.0, x_max)
+    de_dlam = wd[4] + 2 * (p.c_e + p.c_f) * v * sv * delta if st.load else 0.0
+    return energy, (2 * lam * w_kick + de_dlam) / float(model.force(p, x_max, 0.0, lam))
