@@ -109,7 +109,8 @@ def test_mkdocs_build_strict(tmp_path):
                  "linear_engine.cycle.simulate_cycle", "linear_engine.cycle_solvers.solve_cycle",
                  "linear_engine.cycle_solvers.operating_point",
                  "linear_engine.sensitivities.sensitivity", "linear_engine.optimization.optimize",
-                 "linear_engine.optimal_control.optimal_load",
+                 "linear_engine.optimal_control.optimal_load", "linear_engine.batch.simulate_many",
+                 "linear_engine.batch.solve_many", "linear_engine.cycle_comparison.compare_cycle",
                  *(f"linear_engine.solvers.{le.solvers._MODULE.get(m, m)}.Options"
                    for m in le.METHODS)):
         assert f'id="{name}"' in api, f"{name} missing from the API reference"
