@@ -12,6 +12,7 @@ import pytest
 import linear_engine as le
 from linear_engine import cli, reference
 from linear_engine.results import Cause
+from linear_engine.solvers import DEFAULT_TOL
 from linear_engine.solvers.base import RootProblem, Schedule
 from linear_engine.xmax import XmaxEvaluator
 from presets import EQ3, BDC
@@ -118,3 +119,20 @@ def test_tol_the_integrator_cannot_resolve_is_an_honest_failure(rtol):
     # A tol above that error converges, right by the closed form.
     r = le.solve(EQ3, "newton", tol=20 * true_err, sim_options=opts)
     assert r.converged and abs(reference.x_max(EQ3, r.lam) - EQ3.x_s) <= r.tol
+
+
+def test_a_close_answer_is_polished_not_failed():
+    # IPOPT stopped 6.9e-13 m from x_s (tol 1e-12 m), where the error estimate of
+    # the decisive level (6.8e-13 m) made |r| + err > tol: that was reported as
+    # "tolerance not resolvable" although newton and scipy converge there.
+    p = EQ3.replace(b_l=0.01668620631441726, p_l=896216.1199372518, p_r=15678.350324474923,
+                    q_in=0.001423083302145578, x_s=0.11871760288448609, n=1.4210103968115484,
+                    x_m=0.4125624743203756, m_s=0.4258569227145891, x0=-0.3344809224339387,
+                    p_l_at=0.3965408186506189, p_r_at=0.37699323165444365, c_e=14.029805597194786,
+                    lam_min=34.18945207435314, lam_max=511.80830031171917)
+    r = le.solve(p, "ipopt", lam0=218.97142669396897)
+    base = le.solve(p, "scipy", lam0=218.97142669396897)
+    assert r.converged and r.cause is Cause.CONVERGED and base.converged
+    assert r.info["n_polish"] >= 1 and len(r.history) >= r.iterations
+    slope = abs(le.simulate(p, r.lam).dx_max_dlam)
+    assert abs(r.lam - base.lam) <= 2 * DEFAULT_TOL / slope

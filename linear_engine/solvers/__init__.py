@@ -22,7 +22,7 @@ from ..results import Cause, SolveResult
 from ..limits import IntegrationError, check_resolvable
 from ..stroke import SimOptions
 from ..xmax import XmaxEvaluator
-from .base import Outcome, RootProblem
+from .base import Outcome, RootProblem, record
 
 __all__ = ["METHODS", "solve", "options_of", "default_start", "tol_floor", "check_inputs"]
 
@@ -173,8 +173,14 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
             try:
                 # The decisive level: a stroke the method ended on is reused (cached).
                 s = prob.stroke(lam, prob.decisive)
-                x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
                 err = _error_estimate(prob, s, info)
+                if abs(s.x_max - p.x_s) <= prob.tol < abs(s.x_max - p.x_s) + err:
+                    # Close, but not with the integrator's error added: polish
+                    # at the decisive level rather than fail (a method that
+                    # chose no tolerances stopped on its own, looser, view).
+                    s = _polish(prob, s, err, out.history, info)
+                    lam = s.lam
+                x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
                 converged = abs(x_max - p.x_s) + err <= prob.tol
                 if not converged and abs(x_max - p.x_s) <= prob.tol:
                     cause, failure = Cause.TOL_NOT_RESOLVABLE, (
@@ -206,6 +212,34 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
                        time_s=elapsed, message=message, cause=cause, history=tuple(out.history),
                        lam0=prob.lam0, tol=prob.tol, t_turn=float(t_turn),
                        energy_out=float(energy), info=info)
+
+
+#: Newton steps ``_finish`` may add at the decisive level to an answer within tol
+#: whose residual plus the integrator's error is not.
+POLISH_STEPS = 3
+
+
+def _polish(prob: RootProblem, s, err: float, history: list, info: dict):
+    """Newton steps from stroke ``s`` at the decisive level (each one stroke, with
+    its derivative) until ``|x_max - x_s| + err <= tol``, while the residual
+    falls and ``lam`` stays in the bounds; the last stroke reached."""
+    p = prob.p
+    info["n_polish"] = 0
+    while info["n_polish"] < POLISH_STEPS and abs(s.x_max - p.x_s) + err > prob.tol:
+        r, slope = s.x_max - p.x_s, s.dx_max_dlam
+        lam = s.lam - r / slope if math.isfinite(slope) and slope else math.nan
+        if not p.lam_min <= lam <= p.lam_max:
+            break
+        try:
+            new = prob.stroke(lam, prob.decisive)
+        except IntegrationError:
+            break
+        info["n_polish"] += 1
+        if abs(new.x_max - p.x_s) >= abs(r):
+            break
+        record(history, new.lam, new.x_max)
+        s = new
+    return s
 
 
 def _error_estimate(prob: RootProblem, s, info: dict) -> float:
