@@ -5,7 +5,7 @@ import dataclasses
 import math
 from typing import TYPE_CHECKING
 
-from ..params import EngineParams, kick_head
+from ..params import EngineParams, ParameterError, kick_head
 from ..params import check_int, check_positive  # noqa: F401  (the methods import them from here)
 from ..results import Cause, Iterate
 from ..limits import HEAD_GAP, IntegrationError, free_stroke_reaches_head
@@ -341,3 +341,39 @@ def _off_the_head(prob: RootProblem, lam: float) -> float:
             return lam
         lam = 0.5 * (lam + hi)
     return lam
+
+
+# -- a Newton iteration of its own, or CasADi's rootfinder (newton, shooting) ---------
+@dataclasses.dataclass(frozen=True)
+class RootfinderOptions:
+    """The options of a Newton iteration of its own with CasADi's ``rootfinder`` as
+    the alternative (shooting's and newton's; their ``Options`` document them)."""
+
+    max_iter: int = 50
+    backend: str = "own"
+    plugin: str = "newton"
+
+    def __post_init__(self):
+        check_int("max_iter", self.max_iter)
+        check_rootfinder(self.backend, self.plugin)
+
+
+def check_rootfinder(backend: str, plugin: str) -> None:
+    """Raise ParameterError unless ``backend`` is own/casadi and ``plugin`` newton/kinsol."""
+    if backend not in ("own", "casadi"):
+        raise ParameterError("backend", backend, "must be 'own' or 'casadi'")
+    if plugin not in ("newton", "kinsol"):
+        raise ParameterError("plugin", plugin, "must be 'newton' or 'kinsol'")
+
+
+def rootfinder_options(plugin: str, abstol: float, max_iter: int) -> dict:
+    """Options of a silent ``casadi.rootfinder`` that reports failure in its stats.
+
+    kinsol gets its line search: without it kinsol left lam > 0 (docs/numerics.md,
+    "CasADi facts").
+    """
+    opts = {"abstol": abstol, "max_iter": max_iter, "error_on_fail": False,
+            "show_eval_warnings": False}
+    if plugin == "kinsol":
+        opts["strategy"] = "linesearch"
+    return opts

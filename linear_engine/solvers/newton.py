@@ -19,15 +19,14 @@ import math
 import casadi as ca
 
 
-from ..params import ParameterError
 from ..results import Cause
 from ..xmax import xmax_function
-from .base import (Outcome, RootProblem, Schedule, check_int, flat_branch_start, flat_edge,
-                   history_since, record)
+from .base import (Outcome, RootfinderOptions, RootProblem, Schedule, flat_branch_start,
+                   flat_edge, history_since, record, rootfinder_options)
 
 
 @dataclasses.dataclass(frozen=True)
-class Options:
+class Options(RootfinderOptions):
     """Options of the Newton method.
 
     Attributes
@@ -40,16 +39,6 @@ class Options:
         The rootfinder plugin when ``backend="casadi"`` (kinsol with its line search).
     """
 
-    max_iter: int = 50
-    backend: str = "own"
-    plugin: str = "newton"
-
-    def __post_init__(self):
-        check_int("max_iter", self.max_iter)
-        if self.backend not in ("own", "casadi"):
-            raise ParameterError("backend", self.backend, "must be 'own' or 'casadi'")
-        if self.plugin not in ("newton", "kinsol"):
-            raise ParameterError("plugin", self.plugin, "must be 'newton' or 'kinsol'")
 
 
 def run(prob: RootProblem, opts: Options) -> Outcome:
@@ -145,10 +134,7 @@ def _run_casadi(prob: RootProblem, opts: Options) -> Outcome:
     lam = ca.MX.sym("lam")
     # Scaled residual (x_max - x_s) / x_s; unknown lam is O(1) already.
     resid = ca.Function("r", [lam], [(f(lam) - p.x_s) / p.x_s])
-    rf_opts = {"abstol": prob.tol / p.x_s, "max_iter": opts.max_iter, "error_on_fail": False,
-               "show_eval_warnings": False}
-    if opts.plugin == "kinsol":      # without its line search kinsol left lam > 0 (docs/numerics.md, "CasADi facts")
-        rf_opts["strategy"] = "linesearch"
+    rf_opts = rootfinder_options(opts.plugin, prob.tol / p.x_s, opts.max_iter)
     start = len(prob.ev.log)
     rf = ca.rootfinder("newton_rf", opts.plugin, resid, rf_opts)
     sol = float(rf(flat_branch_start(prob)))     # Newton cannot leave the flat branch

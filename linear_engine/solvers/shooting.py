@@ -46,10 +46,10 @@ from ..params import ParameterError
 from ..stroke import SimOptions
 from ..xmax import Differentiable
 from ..results import Cause
-from .base import Outcome, RootProblem, check_int, flat_branch_start, record
+from .base import (Outcome, RootfinderOptions, RootProblem, flat_branch_start, record,
+                   rootfinder_options)
 
-__all__ = ["Options", "run", "scaled_ode", "RootfinderOptions", "rootfinder_options",
-           "check_rootfinder"]
+__all__ = ["Options", "run", "scaled_ode"]
 
 #: Relative agreement required between the shooting ``T`` and simulate's
 #: first turning time (a later turn differs by O(1)).
@@ -60,20 +60,6 @@ _T_STEP = 4.0
 _HALVINGS = 30
 #: Within this many times the stopping tolerance the Newton step is taken without a line search.
 _LOCAL = 1e3
-
-
-@dataclasses.dataclass(frozen=True)
-class RootfinderOptions:
-    """The options of a Newton iteration of its own with CasADi's ``rootfinder`` as
-    the alternative (shooting's and newton's; their ``Options`` document them)."""
-
-    max_iter: int = 50
-    backend: str = "own"
-    plugin: str = "newton"
-
-    def __post_init__(self):
-        check_int("max_iter", self.max_iter)
-        check_rootfinder(self.backend, self.plugin)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -90,27 +76,6 @@ class Options(RootfinderOptions):
     plugin : {"newton", "kinsol"}
         With ``backend="casadi"``: its plugin (kinsol with its line search).
     """
-
-
-def check_rootfinder(backend: str, plugin: str) -> None:
-    """Raise ParameterError unless ``backend`` is own/casadi and ``plugin`` newton/kinsol."""
-    if backend not in ("own", "casadi"):
-        raise ParameterError("backend", backend, "must be 'own' or 'casadi'")
-    if plugin not in ("newton", "kinsol"):
-        raise ParameterError("plugin", plugin, "must be 'newton' or 'kinsol'")
-
-
-def rootfinder_options(plugin: str, abstol: float, max_iter: int) -> dict:
-    """Options of a silent ``casadi.rootfinder`` that reports failure in its stats.
-
-    kinsol gets its line search: without it kinsol left lam > 0 (docs/numerics.md,
-    "CasADi facts").
-    """
-    opts = {"abstol": abstol, "max_iter": max_iter, "error_on_fail": False,
-            "show_eval_warnings": False}
-    if plugin == "kinsol":
-        opts["strategy"] = "linesearch"
-    return opts
 
 
 def scaled_ode(P, y, lam, T):
