@@ -220,10 +220,11 @@ def figure(runs, cases, refs, path, axis):
     names = list(cases)
     fig, axes = plt.subplots(2, len(names), figsize=(3.6 * len(names), 6.2), squeeze=False,
                              sharey="row", layout="constrained")
-    colors = dict(zip(ITERATED, plt.rcParams["axes.prop_cycle"].by_key()["color"]))
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colors = {m: cycle[i % len(cycle)] for i, m in enumerate(ITERATED)}
     # newton and ipopt take the same steps here: draw newton wide and light under the others.
-    marker = {"heuristic": "o", "newton": "s", "ipopt": "x", "shooting": "^",
-              "collocation": "D", "scipy": "v"}
+    marks = ("o", "s", "x", "^", "D", "v", "P", "*", "<", ">", "h")
+    marker = {m: marks[i % len(marks)] for i, m in enumerate(ITERATED)}
     width = {"newton": 4.0}
     for col, case in enumerate(names):
         for run in runs:
