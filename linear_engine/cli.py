@@ -139,6 +139,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="local processes (default: every local core; 1: no pool)")
     sp.add_argument("--backend", default="local", choices=("local", "dask"),
                     help="local processes, or a dask.distributed cluster (default local)")
+    sp.add_argument("--no-batch", dest="batch", action="store_false",
+                    help="one solve per point (default for stroke sweeps by newton: the points "
+                         "solved together in waves along the last key, le.solve_many)")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="the dask scheduler, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
     sp.add_argument("--plot", metavar="DIR",
@@ -592,7 +595,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
                       progress=args.progress, backend=args.backend, scheduler=args.scheduler,
-                      **problem_args, **starts, sim_options=sim_options(args), **options)
+                      batch=args.batch, **problem_args, **starts, sim_options=sim_options(args), **options)
     except ParameterError as exc:
         if exc.key in _SWEEP_FLAGS:
             raise ParameterError(_SWEEP_FLAGS[exc.key], exc.value, exc.rule) from None
@@ -620,6 +623,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         from .plotting import sweep_figures
         plots, note = sweep_figures(table, p, writable_folder("--plot", args.plot), args.fmt)
     code = EXIT_OK if table.all_converged else EXIT_FAILED
+    n_sims = [r["n_sim"] for r in table]
+    strokes = sum(n_sims) / len(n_sims) if n_sims else math.nan    # the CSV's n_sim column
     if args.json:
         doc = {"out": str(out), "grid": table.grid, "problem": table.problem,
                "free": table.free, "method": args.method,
@@ -628,6 +633,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                "n_computed": table.n_computed, "all_converged": table.all_converged,
                "elapsed_s": table.elapsed_s, "workers": table.workers,
                "backend": table.backend, "sweep_id": table.sweep_id,
+               "strokes_per_point": strokes,
                "plots": [str(f) for f in plots], "plot_note": note, "rows": list(table)}
         print_json(doc, p)
         return code
@@ -642,6 +648,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                           f"{'s' if table.workers != 1 else ''})" if table.n_computed else
                           "none (every point was in the CSV)")
              + (f"; {table.n_resumed} kept from the CSV" if table.n_resumed else "")),
+            ("strokes", f"{strokes:.3g} per point (mean n_sim)"),
             ("out", str(out))]
     conv = [r for r in table if r["converged"]]
     if conv and cycle:

@@ -14,6 +14,15 @@ that is not > 0 falls back to the neighbour's own.
 A point that fails -- not converged, an ``IntegrationError``, a
 ``ParameterError`` from an invalid combination such as ``x_m <= x_s`` -- is a
 row with ``converged = false``, its ``cause`` and its message; the sweep goes on.
+
+A stroke sweep by Newton (no method option but ``max_iter``) solves a chunk
+in waves (:func:`~linear_engine.batch.solve_many`, lock-step Newton over
+stacked strokes): wave ``j`` holds the chunk's points with index ``j`` along
+the last key, started from the same neighbours as above (and with their
+turning times as the strokes' time guesses) once the waves before have
+solved them; a point whose neighbours all lie in its own wave (``j = 0``)
+starts from the sweep's start or a known row. Rows are emitted a wave at a
+time. ``Job.batch = False`` keeps the per-point loop.
 """
 from __future__ import annotations
 
@@ -29,7 +38,8 @@ from .grid import Grid
 from .problems import StrokeSweep, warm_values
 from .store import one_line
 
-__all__ = ["Job", "solve_point", "solve_chunk", "warm_start", "INVALID_POINT", "EXCEPTION"]
+__all__ = ["Job", "solve_point", "solve_chunk", "warm_start", "batched", "INVALID_POINT",
+           "EXCEPTION"]
 
 #: ``cause`` of a point whose parameter set is invalid (a ParameterError: no solve ran).
 INVALID_POINT = "invalid_parameters"
@@ -50,6 +60,7 @@ class Job:
     sim_options: Any
     sweep_id: str
     problem: Any = StrokeSweep()    # a kind of sweeps.problems
+    batch: bool = True              # waves of le.solve_many where batched() allows
 
 
 def _extrapolate(one: tuple, two: tuple) -> tuple:
@@ -58,23 +69,37 @@ def _extrapolate(one: tuple, two: tuple) -> tuple:
     return tuple(e if i == 0 or e > 0 else a for i, (e, a) in enumerate(zip(out, one)))
 
 
+def _warm(index: int, grid: Grid, known: Mapping[int, tuple], start: tuple):
+    """``(warm_start(...), the neighbour it came from or None)``."""
+    for one, two in grid.neighbours(index):
+        if one in known:
+            if two is not None and two in known:
+                return _extrapolate(known[one], known[two]), one
+            return tuple(known[one]), one
+    return tuple(start), None
+
+
 def warm_start(index: int, grid: Grid, known: Mapping[int, tuple], start: tuple) -> tuple:
     """The start of point ``index``: the first neighbour with converged warm values,
     extrapolated linearly through the point two steps back where that one is known too;
     else ``start``."""
-    for one, two in grid.neighbours(index):
-        if one in known:
-            if two is not None and two in known:
-                return _extrapolate(known[one], known[two])
-            return tuple(known[one])
-    return tuple(start)
+    return _warm(index, grid, known, start)[0]
+
+
+def _row(job: Job, index: int, res: dict, cause: str, message: str, time_s: float) -> dict:
+    row: dict[str, Any] = {"index": index, **job.grid.point(index)}
+    row.update(res)
+    row["time_s"] = time_s
+    row["cause"] = cause
+    row["message"] = one_line(message)
+    row["sweep_id"] = job.sweep_id
+    return row
 
 
 def solve_point(job: Job, index: int, start: tuple) -> dict:
     """The row of point ``index`` solved from ``start`` (its warm values)."""
     t0 = time.perf_counter()
     values = job.grid.point(index)
-    row: dict[str, Any] = {"index": index, **values}
     res = job.problem.empty(start)
     try:
         q = job.p.replace(**values)
@@ -85,12 +110,53 @@ def solve_point(job: Job, index: int, start: tuple) -> dict:
         cause, message = Cause.INTEGRATOR_FAILURE.value, f"{type(exc).__name__}: {exc}"
     except Exception as exc:
         cause, message = EXCEPTION, f"{type(exc).__name__}: {exc}"
-    row.update(res)
-    row["time_s"] = time.perf_counter() - t0
-    row["cause"] = cause
-    row["message"] = one_line(message)
-    row["sweep_id"] = job.sweep_id
-    return row
+    return _row(job, index, res, cause, message, time.perf_counter() - t0)
+
+
+def batched(job: Job) -> bool:
+    """Whether ``job``'s chunks are solved in waves of ``solve_many``: a stroke sweep by
+    Newton with no option but ``max_iter`` (solve_many has no other), unless
+    ``job.batch`` is off."""
+    return (job.batch and job.problem.name == "stroke" and job.method == "newton"
+            and all(k == "max_iter" for k, _ in job.options))
+
+
+def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
+                t_turn: Mapping[int, float]) -> list[dict]:
+    """The rows of ``wave`` (points whose neighbours are not in it), by one ``solve_many``."""
+    from ..batch import solve_many
+    from ..results import SolveResult
+
+    rows: dict[int, dict] = {}
+    todo = []                                   # (index, params, start, t_guess, res)
+    for index in wave:
+        t0 = time.perf_counter()
+        start, one = _warm(index, job.grid, known, job.start)
+        res = job.problem.empty(start)
+        try:
+            q = job.p.replace(**job.grid.point(index))
+        except ParameterError as exc:           # as solve_point: an invalid point is a row
+            rows[index] = _row(job, index, res, INVALID_POINT, f"{type(exc).__name__}: {exc}",
+                               time.perf_counter() - t0)
+            continue
+        res["lam0"] = min(max(start[0], q.lam_min), q.lam_max)
+        todo.append((index, q, res["lam0"], t_turn.get(one), res))
+    if todo:
+        try:
+            results = solve_many([t[1] for t in todo], [t[2] for t in todo], job.tol,
+                                 sim_options=job.sim_options, t_guesses=[t[3] for t in todo],
+                                 **dict(job.options))
+        except Exception:                       # not expected: the points alone say what
+            results = [None] * len(todo)
+        for (index, q, lam0, _, res), r in zip(todo, results):
+            if isinstance(r, SolveResult):
+                cause, message = job.problem.fill(res, r)
+                rows[index] = _row(job, index, res, cause, message, r.time_s)
+            elif isinstance(r, ParameterError):
+                rows[index] = _row(job, index, res, INVALID_POINT, f"ParameterError: {r}", 0.0)
+            else:
+                rows[index] = solve_point(job, index, (lam0,))
+    return [rows[i] for i in wave]
 
 
 def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
@@ -98,10 +164,26 @@ def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
     """Solve ``indices`` in order, each warm-started from a solved neighbour.
 
     ``known`` holds the warm values of converged points solved elsewhere
-    (e.g. rows already in the CSV). ``emit(row)`` is called as each point finishes.
+    (e.g. rows already in the CSV). ``emit(row)`` is called as each point finishes
+    (batched: a wave at a time, see the module's text); the rows come in that order.
     """
     known = dict(known)
     rows = []
+    if batched(job):
+        last = job.grid.shape[-1]
+        waves: dict[int, list[int]] = {}
+        for index in indices:                   # C order: index % last is the last-key index
+            waves.setdefault(index % last, []).append(index)
+        t_turn: dict[int, float] = {}
+        for j in sorted(waves):
+            for row in _solve_wave(job, waves[j], known, t_turn):
+                if row["converged"]:
+                    known[row["index"]] = warm_values(job.problem, row)
+                    t_turn[row["index"]] = row["t_turn"]
+                if emit is not None:
+                    emit(row)
+                rows.append(row)
+        return rows
     for index in indices:
         row = solve_point(job, index, warm_start(index, job.grid, known, job.start))
         if row["converged"]:

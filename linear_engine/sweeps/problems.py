@@ -98,6 +98,10 @@ class StrokeSweep:
         res["lam0"] = lam_start
         r = solve(q, job.method, lam0=lam_start, tol=job.tol, sim_options=job.sim_options,
                   **dict(job.options))
+        return self.fill(res, r)
+
+    def fill(self, res: dict, r) -> tuple[str, str]:
+        """The result columns of ``res`` from ``SolveResult`` ``r``; ``(cause, message)``."""
         res.update(lam=r.lam, x_max=r.x_max, residual=r.residual, converged=bool(r.converged),
                    iterations=int(r.iterations), n_sim=int(r.n_sim), energy_out=r.energy_out,
                    power=r.power if math.isfinite(r.t_turn) else math.nan, t_turn=r.t_turn,

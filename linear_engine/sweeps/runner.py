@@ -50,12 +50,15 @@ def _progress_bar(total: int, initial: int, enabled: bool):
                 disable=not on, dynamic_ncols=True, smoothing=0.1)
 
 
-def _check(p, grid, method, workers, out, resume, backend, scheduler, kind, solve_options):
+def _check(p, grid, method, workers, out, resume, backend, scheduler, kind, solve_options,
+           batch=True):
     """Every argument checked, nothing created: ``(Job, workers)``."""
     if not isinstance(p, EngineParams):
         raise ParameterError("p", p, "must be an EngineParams")
     g = Grid.of(grid)
     start, tol, solve_options, sim_options = kind.check(p, g.keys, method, solve_options)
+    if not isinstance(batch, bool):
+        raise ParameterError("batch", batch, "must be True or False")
     if backend not in ("local", "dask"):
         raise ParameterError("backend", backend, "must be 'local' or 'dask'")
     if backend == "local":
@@ -78,7 +81,7 @@ def _check(p, grid, method, workers, out, resume, backend, scheduler, kind, solv
     sid = _fingerprint(p, g, method, tol, solve_options, sim_options,
                        kind if kind.name != "stroke" else None)
     job = Job(p, g, method, start, float(tol), tuple(solve_options.items()), sim_options, sid,
-              kind)
+              kind, batch)
     return job, workers
 
 
@@ -86,7 +89,8 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
           workers: int | None = None, out: str | os.PathLike | None = None,
           resume: bool = False, progress: bool = False, backend: str = "local",
           scheduler: Any = None, problem: str = "stroke", free: str | None = None,
-          x_l: float | None = None, x_r: float | None = None, **solve_options) -> SweepTable:
+          x_l: float | None = None, x_r: float | None = None, batch: bool = True,
+          **solve_options) -> SweepTable:
     """``lam*`` (and x_max, energy_out, power, t_turn, frequency) at every point of ``grid``,
     or with ``problem="cycle"`` the periodic cycle's design (``lam``, the free key, the
     frequency, power, efficiency, ``mu``, ...).
@@ -126,6 +130,12 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     x_l, x_r : float, optional
         The cycle's target turning points, m (default ``-x_s``, ``+x_s`` of each
         point). ``problem="cycle"`` only.
+    batch : bool
+        Solve a stroke sweep by Newton (no option but ``max_iter``) in waves of
+        :func:`~linear_engine.batch.solve_many` along the last key, in each process
+        or dask chunk (default); False: one ``solve`` per point. The rows agree to
+        within the solve's tolerance (they are not bit-identical) and the CSV is
+        the same either way; ``batch`` is not part of the sweep's fingerprint.
     **solve_options
         ``lam0`` (the start of a point without a solved neighbour; default
         1.0 for the stroke, clipped into each point's bounds; for the cycle
@@ -158,7 +168,7 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     t_start = time.perf_counter()
     kind = problem_of(problem, free, x_l, x_r)
     job, workers = _check(p, grid, method, workers, out, resume, backend, scheduler, kind,
-                          dict(solve_options))
+                          dict(solve_options), batch)
     n_points = job.grid.n_points
     client, own_client = backends.dask_client(scheduler) if backend == "dask" else (None, False)
     try:
