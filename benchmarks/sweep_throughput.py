@@ -1,4 +1,5 @@
-"""Throughput of a design-map sweep, points per second: serial and with worker processes.
+"""Throughput of a design-map sweep, points per second: serial and with worker processes,
+batched (the default) and per point (``batch=False``).
 
     python benchmarks/sweep_throughput.py [--quick] [--out DIR] [--repeats R] [--casadi-map]
 
@@ -8,8 +9,13 @@ The sweep: ``le.sweep`` over ``q_in x x_m`` = 40 x 25 = 1000 points (10..30 J,
 neighbours. Every run is the whole sweep as a user runs it: the CSV written
 and fsync'd row by row into ``--out``, the process pool started (and its
 workers' CasADi functions built) inside the timing. ``serial`` is
-``workers=1`` (in this process), ``workers=2`` two processes. ``--quick``:
-10 x 5 points, one repeat.
+``workers=1`` (in this process), ``workers=2`` two processes; each both
+batched (the default: each process solves its points in waves of
+``le.solve_many`` along ``x_m``) and per point (``batch=False``: one
+``le.solve`` a point, the same warm starts -- the serial loop of ``le.solve``
+the batched sweep is measured against). The four settings are run
+interleaved, round-robin in a rotating order, so that a change of the
+machine's load affects all alike. ``--quick``: 10 x 5 points, one repeat.
 
 Reported: median (min, max) wall time over ``R`` repeats (default 3), points
 per second, the speed-up, strokes integrated per point, and the largest
@@ -25,8 +31,9 @@ choice of method), on the same grid, serial map and 2 threads. Compare its
 points/s with the ``workers=2`` row: that comparison is why sweeps use
 processes.
 
-Target (printed PASS/MISS, never asserted): the whole 1000-point sweep in
-at most 30 s with 2 workers on a 2-core machine.
+Targets (printed PASS/MISS, never asserted): the whole 1000-point sweep in
+at most 30 s with 2 workers on a 2-core machine; the batched serial sweep at
+least 5x the points per second of the per-point serial sweep (issue 12).
 
 Writes ``sweep_throughput.json`` into ``--out``.
 """
@@ -46,6 +53,7 @@ import linear_engine as le
 from linear_engine.sweeps import backends
 
 TARGET_S = 30.0           # the whole 1000-point sweep, 2 workers
+TARGET_BATCH = 5.0        # batched serial sweep / per-point serial sweep, points per second
 C_E = 40.0
 
 
@@ -55,10 +63,10 @@ def grid(quick: bool) -> dict:
             "x_m": np.linspace(0.024, 0.040, n_x).tolist()}
 
 
-def timed_sweep(p, g, workers, folder: Path):
+def timed_sweep(p, g, workers, folder: Path, batch: bool = True):
     with tempfile.TemporaryDirectory(dir=folder) as d:
         t0 = time.perf_counter()
-        table = le.sweep(p, g, workers=workers, out=Path(d) / "sweep.csv")
+        table = le.sweep(p, g, workers=workers, out=Path(d) / "sweep.csv", batch=batch)
         elapsed = time.perf_counter() - t0
     return elapsed, table
 
@@ -145,13 +153,24 @@ def main(argv=None) -> int:
           f"paper-eq3 with c_e = {C_E:g} N s/m, newton, tol {C.TOL:g} m; median of {reps}")
     print(C.machine_line(m) + f"; pool start method {start_method}")
     le.solve(p)                            # CasADi functions built once, outside the timing
-    runs, tables = {}, {}
-    for name, workers in (("serial", 1), ("workers=2", 2)):
-        times = []
-        for _ in range(reps):
-            dt, table = timed_sweep(p, g, workers, args.out)
-            times.append(dt)
-        runs[name], tables[name] = summarize(times, table, n), table
+    settings = {"serial": (1, True), "workers=2": (2, True),
+                "serial, per point": (1, False), "workers=2, per point": (2, False)}
+    names = list(settings)
+    times = {k: [] for k in names}
+    tables = {}
+    for r in range(reps):                  # interleaved: each round all four, order rotated
+        for name in names[r % 4:] + names[:r % 4]:
+            dt, tables[name] = timed_sweep(p, g, *settings[name][:1], args.out,
+                                           batch=settings[name][1])
+            times[name].append(dt)
+    every = {k: summarize(times[k], tables[k], n) for k in names}
+    runs = {k: every[k] for k in ("serial", "workers=2")}
+    per_point = {k: every[k] for k in names[2:]}
+    ratios = [b / a for a, b in zip(times["serial"], times["serial, per point"])]
+    batch_speedup = {"median": statistics.median(ratios), "min": min(ratios),
+                     "max": max(ratios),
+                     "of_medians": every["serial, per point"]["median_s"]
+                     / every["serial"]["median_s"]}
     ser, par = tables["serial"], tables["workers=2"]
     diffs = [abs(a["lam"] - b["lam"]) for a, b in zip(ser, par)]
     # What tol on x_max allows: |d lam| <= 2 tol / |dx_max/dlam| at each point.
@@ -159,16 +178,26 @@ def main(argv=None) -> int:
         q = p.replace(q_in=a["q_in"], x_m=a["x_m"])
         return 2 * C.TOL / abs(le.simulate(q, a["lam"]).dx_max_dlam) + 1e-13
     within = all(d <= allowed(a) for a, d in zip(ser, diffs) if d > 1e-13)
+    one = tables["serial, per point"]       # batched against per point, same warm starts
+    b_diffs = [abs(a["lam"] - b["lam"]) for a, b in zip(ser, one)]
+    b_within = all(d <= allowed(a) for a, d in zip(one, b_diffs) if d > 1e-13) and \
+        [(a["converged"], a["cause"]) for a in ser] == [(b["converged"], b["cause"]) for b in one]
+    within = within and b_within
     speedup = runs["serial"]["median_s"] / runs["workers=2"]["median_s"]
-    print(f"\n  {'run':<12}{'median s':>10}{'min':>8}{'max':>8}{'points/s':>10}"
+    print(f"\n  {'run':<22}{'median s':>10}{'min':>8}{'max':>8}{'points/s':>10}"
           f"{'strokes/pt':>12}  converged")
-    for name, r in runs.items():
-        print(f"  {name:<12}{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
+    for name, r in every.items():
+        print(f"  {name:<22}{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
               f"{r['points_per_s']:>10.1f}{r['n_sim_per_point']:>12.3f}  "
               f"{'all' if r['all_converged'] else str(r['n_failed']) + ' NOT'}")
     print(f"  speed-up with 2 workers: {speedup:.2f}x; max |lam_2 - lam_1| = {max(diffs):.1e} "
           f"(median {statistics.median(diffs):.1e}); within 2 tol / |dx_max/dlam|: "
           f"{'yes' if within else 'NO'}")
+    print(f"  batched / per point, serial: {batch_speedup['median']:.2f}x (rounds "
+          f"{batch_speedup['min']:.2f}-{batch_speedup['max']:.2f}x); 2 workers: "
+          f"{per_point['workers=2, per point']['median_s'] / runs['workers=2']['median_s']:.2f}x;"
+          f" max |lam_batched - lam_per_point| = {max(b_diffs):.1e}, same converged/cause "
+          f"and within 2 tol / |dx_max/dlam|: {'yes' if b_within else 'NO'}")
     cm = None
     if args.casadi_map:
         cm = casadi_map(p, g)
@@ -182,12 +211,18 @@ def main(argv=None) -> int:
     note = "" if n == 1000 else f" (extrapolated from {n} points)"
     print(f"\nTarget: {status} the 1000-point sweep with 2 workers in <= {TARGET_S:g} s: "
           f"{goal:.1f} s{note}")
+    b_status = "PASS" if batch_speedup["median"] >= TARGET_BATCH else "MISS"
+    print(f"Target: {b_status} batched serial sweep >= {TARGET_BATCH:g}x the per-point serial "
+          f"sweep: {batch_speedup['median']:.2f}x")
     doc = {"benchmark": "sweep_throughput", "quick": args.quick, "machine": m,
            "start_method": start_method, "params": p.to_dict(), "grid": g, "n_points": n,
            "method": "newton", "tol": C.TOL, "runs": runs, "speedup": speedup,
            "max_lam_diff": max(diffs), "median_lam_diff": statistics.median(diffs),
-           "lam_diff_within_tol": within,
-           "all_converged": all(r["all_converged"] for r in runs.values()),
+           "lam_diff_within_tol": within, "per_point_runs": per_point,
+           "batch_speedup": batch_speedup, "max_lam_diff_batched": max(b_diffs),
+           "batch_target": {"target": f"batched serial sweep >= {TARGET_BATCH:g}x per point",
+                            "value": batch_speedup["median"], "status": b_status},
+           "all_converged": all(r["all_converged"] for r in every.values()),
            "casadi_map": cm,
            "targets": [{"target": f"1000-point sweep with 2 workers <= {TARGET_S:g} s",
                         "value_s": goal, "extrapolated": n != 1000, "status": status}],

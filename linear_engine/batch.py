@@ -268,7 +268,8 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
         "newton"``; ``info["batched"]`` tells whether the batch finished it or
         ``solve`` did), or, where ``solve`` would refuse the point's inputs
         (a ``lam0`` outside its bounds, ``x0`` or ``x_s`` too near a head),
-        that ``ParameterError`` as an object. ``time_s`` of a batched point is
+        that ``ParameterError`` as an object (and where ``solve`` of a point
+        the batch could not finish raised an ``IntegrationError``, that one). ``time_s`` of a batched point is
         the batch's wall time shared equally among its points.
 
     Raises
@@ -358,8 +359,12 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
                              cause=Cause.CONVERGED, history=tuple(pt.history), lam0=pt.lam0,
                              tol=tol, t_turn=s.t_turn, energy_out=s.energy_out, info=info)
     for i in fallback:
-        r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
-                  max_iter=max_iter)
+        try:
+            r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
+                      max_iter=max_iter)
+        except IntegrationError as exc:             # this point's alone: in its slot
+            out[i] = exc
+            continue
         r.info["batched"] = False
         out[i] = r
     return out

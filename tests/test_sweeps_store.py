@@ -18,9 +18,10 @@ from linear_engine.sweeps import RESULT_COLUMNS, columns, read_sweep
 
 @pytest.fixture(scope="module")
 def full(tmp_path_factory):
-    """A finished 12-point sweep: ``(its CSV's bytes, its table)``."""
+    """A finished 12-point sweep: ``(its CSV's bytes, its table)``, its rows in index order
+    (per point: a batched sweep writes them a wave at a time)."""
     f = tmp_path_factory.mktemp("full") / "full.csv"
-    t = le.sweep(LOAD, SMALL, workers=1, out=f)
+    t = le.sweep(LOAD, SMALL, workers=1, out=f, batch=False)
     return f.read_bytes(), t
 
 

@@ -18,11 +18,14 @@ row with ``converged = false``, its ``cause`` and its message; the sweep goes on
 A stroke sweep by Newton (no method option but ``max_iter``) solves a chunk
 in waves (:func:`~linear_engine.batch.solve_many`, lock-step Newton over
 stacked strokes): wave ``j`` holds the chunk's points with index ``j`` along
-the last key, started from the same neighbours as above (and with their
-turning times as the strokes' time guesses) once the waves before have
-solved them; a point whose neighbours all lie in its own wave (``j = 0``)
-starts from the sweep's start or a known row. Rows are emitted a wave at a
-time. ``Job.batch = False`` keeps the per-point loop.
+the last key (``j > 0``), started from the same neighbours as above (and
+with their turning times as the strokes' time guesses), solved by the waves
+before. The points with ``j = 0`` come first, in waves along the key before
+the last likewise (and so on); a wave of one point (the first column of a
+2-D grid) is solved alone by ``solve``, as in the per-point loop. So every
+point starts from the neighbour it would start from in the per-point loop.
+Rows are emitted a wave at a time. ``Job.batch = False`` keeps the per-point
+loop.
 """
 from __future__ import annotations
 
@@ -30,6 +33,8 @@ import dataclasses
 import math
 import time
 from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
 
 from ..limits import IntegrationError
 from ..params import EngineParams, ParameterError
@@ -96,6 +101,17 @@ def _row(job: Job, index: int, res: dict, cause: str, message: str, time_s: floa
     return row
 
 
+def _failure(exc: Exception) -> tuple[str, str]:
+    """``(cause, message)`` of a point whose solve raised ``exc``."""
+    if isinstance(exc, ParameterError):
+        cause = INVALID_POINT
+    elif isinstance(exc, IntegrationError):
+        cause = Cause.INTEGRATOR_FAILURE.value
+    else:
+        cause = EXCEPTION
+    return cause, f"{type(exc).__name__}: {exc}"
+
+
 def solve_point(job: Job, index: int, start: tuple) -> dict:
     """The row of point ``index`` solved from ``start`` (its warm values)."""
     t0 = time.perf_counter()
@@ -104,12 +120,8 @@ def solve_point(job: Job, index: int, start: tuple) -> dict:
     try:
         q = job.p.replace(**values)
         cause, message = job.problem.solve(job, q, start, res)
-    except ParameterError as exc:   # a failed point is a row, never the end of the sweep
-        cause, message = INVALID_POINT, f"{type(exc).__name__}: {exc}"
-    except IntegrationError as exc:
-        cause, message = Cause.INTEGRATOR_FAILURE.value, f"{type(exc).__name__}: {exc}"
-    except Exception as exc:
-        cause, message = EXCEPTION, f"{type(exc).__name__}: {exc}"
+    except Exception as exc:        # a failed point is a row, never the end of the sweep
+        cause, message = _failure(exc)
     return _row(job, index, res, cause, message, time.perf_counter() - t0)
 
 
@@ -119,6 +131,17 @@ def batched(job: Job) -> bool:
     ``job.batch`` is off."""
     return (job.batch and job.problem.name == "stroke" and job.method == "newton"
             and all(k == "max_iter" for k, _ in job.options))
+
+
+def _wave(grid: Grid, index: int) -> tuple:
+    """The wave of point ``index``: ``(a, m[a])`` for ``a`` the last axis along which its
+    index ``m[a]`` is not 0 (``(-1, 0)`` for the first point). In the order of these keys
+    every point's first neighbour (one step back along ``a``) is in an earlier wave."""
+    multi = np.unravel_index(index, grid.shape)
+    for a in range(len(multi) - 1, -1, -1):
+        if multi[a] > 0:
+            return a, int(multi[a])
+    return -1, 0
 
 
 def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
@@ -152,8 +175,8 @@ def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
             if isinstance(r, SolveResult):
                 cause, message = job.problem.fill(res, r)
                 rows[index] = _row(job, index, res, cause, message, r.time_s)
-            elif isinstance(r, ParameterError):
-                rows[index] = _row(job, index, res, INVALID_POINT, f"ParameterError: {r}", 0.0)
+            elif isinstance(r, Exception):      # what solve would refuse or raise
+                rows[index] = _row(job, index, res, *_failure(r), 0.0)
             else:
                 rows[index] = solve_point(job, index, (lam0,))
     return [rows[i] for i in wave]
@@ -170,13 +193,15 @@ def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
     known = dict(known)
     rows = []
     if batched(job):
-        last = job.grid.shape[-1]
-        waves: dict[int, list[int]] = {}
-        for index in indices:                   # C order: index % last is the last-key index
-            waves.setdefault(index % last, []).append(index)
+        waves: dict[tuple, list[int]] = {}
+        for index in indices:
+            waves.setdefault(_wave(job.grid, index), []).append(index)
         t_turn: dict[int, float] = {}
-        for j in sorted(waves):
-            for row in _solve_wave(job, waves[j], known, t_turn):
+        for key in sorted(waves):
+            wave = waves[key]
+            rows_of = (_solve_wave(job, wave, known, t_turn) if len(wave) > 1 else
+                       [solve_point(job, wave[0], warm_start(wave[0], job.grid, known, job.start))])
+            for row in rows_of:
                 if row["converged"]:
                     known[row["index"]] = warm_values(job.problem, row)
                     t_turn[row["index"]] = row["t_turn"]
