@@ -33,20 +33,21 @@ import time
 from typing import Any, Callable, Mapping, Sequence
 
 from ..params import ParameterError
-from .points import Job, solve_chunk
+from .points import Job, batched, solve_chunk
 from .store import one_line
 
 __all__ = ["BackendError", "local_cores", "mp_context", "run_serial", "run_local",
            "dask_client", "run_dask", "CHUNKS_PER_WORKER", "DASK_CHUNK"]
 
-#: Chunks per worker (load balance against cold starts at chunk edges).
+#: Chunks per worker (load balance against cold starts at chunk edges) of a per-point sweep
+#: (a batched one gives each worker one block).
 CHUNKS_PER_WORKER = 4
 #: Largest chunk sent to a dask cluster (its rows are written when the chunk returns).
 DASK_CHUNK = 16
 #: Seconds a worker waits between checks that its parent is alive.
 _WATCH_S = 0.25
 
-Receive = Callable[[dict], None]
+Receive = Callable[[list], None]     # takes a list of rows (a wave's, or one)
 
 
 class BackendError(RuntimeError):
@@ -105,7 +106,7 @@ def _worker_init(q, parent_pid: int) -> None:
 
 
 def _pool_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple]) -> int:
-    solve_chunk(job, indices, known, emit=lambda row: _QUEUE.put(("row", row)))
+    solve_chunk(job, indices, known, emit=lambda rows: _QUEUE.put(("rows", rows)))
     return len(indices)
 
 
@@ -130,8 +131,11 @@ def run_local(job: Job, todo: list[int], known, workers: int, receive: Receive,
                              initargs=(q, os.getpid()))
     ok = False
     try:
+        # Batched: one contiguous block a worker, so that its waves (along the last key)
+        # are as wide as they can be; per point: more chunks balance the load.
+        n_chunks = workers if batched(job) else workers * CHUNKS_PER_WORKER
         futures = [ex.submit(_pool_chunk, job, c, known_for(job, c, known))
-                   for c in chunks(todo, workers * CHUNKS_PER_WORKER)]
+                   for c in chunks(todo, n_chunks)]
         make_bar()                 # after the fork: the bar's thread is not copied
         received, expected = 0, len(todo)
         while received < expected:
@@ -149,7 +153,7 @@ def run_local(job: Job, todo: list[int], known, workers: int, receive: Receive,
                 pids.append(item)
             else:
                 receive(item)
-                received += 1
+                received += len(item)
         ok = True
     finally:
         if ok:
@@ -226,8 +230,7 @@ def run_dask(job: Job, todo: list[int], known, client, receive: Receive, make_ba
         make_bar()
         done = _on_cluster(lambda: as_completed(futures, loop=client.loop))
         while (fut := _on_cluster(lambda: next(done, None))) is not None:
-            for row in _on_cluster(fut.result):
-                receive(row)         # outside _on_cluster: a failed write is the CSV's
+            receive(list(_on_cluster(fut.result)))  # outside: a failed write is the CSV's
         ok = True
         return threads
     finally:

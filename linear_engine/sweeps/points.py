@@ -183,12 +183,13 @@ def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
 
 
 def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
-                emit: Callable[[dict], None] | None = None) -> list[dict]:
+                emit: Callable[[list[dict]], None] | None = None) -> list[dict]:
     """Solve ``indices`` in order, each warm-started from a solved neighbour.
 
     ``known`` holds the warm values of converged points solved elsewhere
-    (e.g. rows already in the CSV). ``emit(row)`` is called as each point finishes
-    (batched: a wave at a time, see the module's text); the rows come in that order.
+    (e.g. rows already in the CSV). ``emit(rows)`` is called with each point's row
+    as it finishes (batched: with a wave's rows, see the module's text); the rows
+    come in that order.
     """
     known = dict(known)
     rows = []
@@ -205,15 +206,15 @@ def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
                 if row["converged"]:
                     known[row["index"]] = warm_values(job.problem, row)
                     t_turn[row["index"]] = row["t_turn"]
-                if emit is not None:
-                    emit(row)
-                rows.append(row)
+            if emit is not None:
+                emit(rows_of)
+            rows.extend(rows_of)
         return rows
     for index in indices:
         row = solve_point(job, index, warm_start(index, job.grid, known, job.start))
         if row["converged"]:
             known[index] = warm_values(job.problem, row)
         if emit is not None:
-            emit(row)
+            emit([row])
         rows.append(row)
     return rows

@@ -186,16 +186,18 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
         n_failed = sum(not r["converged"] for r in done.values())
         bar = None
 
-        def receive(row):
+        def receive(rows):          # a list of rows: one write (and fsync) for all
             nonlocal n_failed
-            results[row["index"]] = row
+            for row in rows:
+                results[row["index"]] = row
             if store is not None:
-                store.write(row)
+                store.write_rows(rows)
             if bar is not None:
-                if not row["converged"]:
-                    n_failed += 1
+                failed = sum(not row["converged"] for row in rows)
+                if failed:
+                    n_failed += failed
                     bar.set_postfix(failed=n_failed, refresh=False)
-                bar.update(1)
+                bar.update(len(rows))
 
         def make_bar():
             nonlocal bar

@@ -476,7 +476,11 @@ class CsvStore:
 
     def write(self, row: Mapping[str, Any]) -> None:
         """Append ``row`` (a dict with every column) and fsync it."""
-        _write_all(self.fd, csv_line([row[c] for c in self.header]))
+        self.write_rows([row])
+
+    def write_rows(self, rows) -> None:
+        """Append ``rows`` (dicts with every column) in one write and fsync them."""
+        _write_all(self.fd, b"".join(csv_line([row[c] for c in self.header]) for row in rows))
 
     def close(self) -> None:
         os.close(self.fd)            # releases the lock
