@@ -233,6 +233,9 @@ class _Point:
     stroke: SimResult | None = None
     check: SimResult | None = None  # the decisive stroke, at 10x tighter tolerances
     err: float | None = None        # its estimated error in x_max, m
+    fine: bool = False              # the next stroke at the decisive level (folded check)
+    coarse: SimResult | None = None  # the last stroke at the user's level
+    prev: SimResult | None = None    # the stroke before the last (for the curvature)
 
 
 def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
@@ -281,7 +284,8 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     from .results import Cause, SolveResult
     from .solvers import DEFAULT_TOL, check_inputs, solve
     from .solvers.base import flat_edge, record
-    from .solvers.newton import _step_in_mu
+    from .solvers.base import ESTIMATE_WITHIN, FOLD, TRUSTED_BELOW
+    from .solvers.newton import _predicted, _step_in_mu
     from .limits import check_resolvable
 
     t_start = time.perf_counter()
@@ -306,26 +310,48 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
         points[i] = _Point(q, float(lam0s[i]), float(lam0s[i]), q.lam_min, q.lam_max, guesses[i])
     done: dict[int, _Point] = {}
     active = dict(points)
+    fine_opts = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10)
     for it in range(max_iter + 1):
         if not active:
             break
-        idx = list(active)
-        strokes = simulate_many([active[i].p for i in idx], [active[i].lam for i in idx],
-                                options=opts, t_guesses=[active[i].t_guess for i in idx])
-        for i, s in zip(idx, strokes):
+        # solve's schedule, its fold only: a stroke predicted within FOLD tol of the root
+        # runs at the decisive level (10x tighter), so that it is its own re-check.
+        strokes = {}
+        for fine in (False, True):
+            idx = [i for i in active if active[i].fine == fine]
+            if idx:
+                strokes.update(zip(idx, simulate_many(
+                    [active[i].p for i in idx], [active[i].lam for i in idx],
+                    options=fine_opts if fine else opts,
+                    t_guesses=[active[i].t_guess for i in idx])))
+        for i in list(active):
+            s = strokes[i]
             pt = active[i]
             if not isinstance(s, SimResult):
                 del active[i]                       # head, creep, failure: solve knows
                 continue
             pt.n_sim += s.n_integrations > 0        # the flat branch integrates nothing
             record(pt.history, pt.lam, s.x_max)
-            pt.stroke = s
+            pt.prev, pt.stroke = pt.stroke, s
             if s.moves:
                 pt.t_guess = s.t_turn
             r = s.x_max - pt.p.x_s
-            if abs(r) <= tol:
-                done[i] = active.pop(i)
-                continue
+            if pt.fine:
+                c = pt.coarse                       # Schedule._estimate's rule
+                if s.moves and c is not None and \
+                        abs(s.x_max - c.x_max) <= ESTIMATE_WITHIN * pt.p.x_m:
+                    carried = c.x_max + 0.5 * (c.dx_max_dlam + s.dx_max_dlam) * (s.lam - c.lam)
+                    pt.err, pt.coarse = abs(s.x_max - carried), None
+                if s.moves and abs(r) + (pt.err or 0.0) <= tol:
+                    pt.check = s                    # decisive: no separate re-check
+                    done[i] = active.pop(i)
+                    continue
+            else:
+                if s.moves:
+                    pt.coarse = s
+                if abs(r) <= tol:
+                    done[i] = active.pop(i)
+                    continue
             if it == max_iter:
                 del active[i]
                 continue
@@ -339,16 +365,23 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
                 new = _step_in_mu(lam_f, pt.p.x0 - pt.p.x_s, d_f)
             if new is None or not pt.lo < new < pt.hi:
                 new = 0.5 * (pt.lo + pt.hi)
+                predicted = math.inf
+            else:
+                predicted = _predicted(pt.prev if pt.prev is not None and pt.prev.moves
+                                       else None, s, new, _Level(opts), pt.p.x_m)
             if pt.hi <= pt.lo or new == pt.lam:
                 del active[i]
                 continue
+            if not pt.fine and tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m:
+                pt.fine = predicted <= FOLD * tol   # once fine, the point stays fine
             pt.lam = new
-    _confirm(done, tol, opts)
+    _confirm({i: pt for i, pt in done.items() if pt.check is None}, tol, opts, done)
     fallback = [i for i in points if i not in done]
     shared = (time.perf_counter() - t_start) / max(len(done), 1)
     for i, pt in done.items():
         s = pt.check or pt.stroke                   # the decisive stroke
-        info = {"batched": True, "n_check": int(pt.check is not None),
+        info = {"batched": True, "n_check": int(pt.check is not None
+                                                and pt.check is not pt.stroke),
                 "decisive_rtol": opts.rtol / 10 if pt.check is not None else opts.rtol,
                 "integrator_error_estimate": pt.err}
         out[i] = SolveResult(method="newton", lam=pt.lam, x_max=s.x_max,
@@ -370,16 +403,24 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     return out
 
 
-def _confirm(done: dict, tol: float, opts: SimOptions) -> None:
+class _Level:
+    """What ``newton._predicted`` reads of a level: its options."""
+
+    def __init__(self, options: SimOptions):
+        self.options = options
+
+
+def _confirm(todo: dict, tol: float, opts: SimOptions, done: dict) -> None:
     """``solve``'s re-check, batched (docs/numerics.md, "Tolerance schedule"):
     for a tol near the integrator's accuracy the decisive stroke is at 10x
-    tighter tolerances, and a point stays converged only if ``|x_max - x_s| +
-    err <= tol`` there, ``err`` the change of ``x_max`` from the stroke the
-    batch ended on (at the same ``lam``); the points where that fails (or
-    the stroke does) leave ``done``.
+    tighter tolerances, and a point of ``todo`` (those of ``done`` that
+    converged on a stroke at the user's level) stays converged only if
+    ``|x_max - x_s| + err <= tol`` there, ``err`` the change of ``x_max``
+    from the stroke the batch ended on (at the same ``lam``); the points
+    where that fails (or the stroke does) leave ``done``.
     """
     from .solvers.base import TRUSTED_BELOW
-    idx = [i for i, pt in done.items() if tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m]
+    idx = [i for i, pt in todo.items() if tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m]
     if not idx:
         return
     fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10)

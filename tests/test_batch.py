@@ -152,18 +152,22 @@ def test_bad_input_names_the_point():
 def test_solve_many_against_closed_form_from_both_starts():
     ps = [EQ3, BDC, NONSYM, EQ3.replace(x0=0.0), EQ3.replace(f_f=100.0)] * 2
     lam0s = [1.0] * 5 + [2.0] * 5
+    n_folded = 0
     for p, lam0, r in zip(ps, lam0s, le.solve_many(ps, lam0s, tol=1e-12)):
         assert isinstance(r, le.SolveResult) and r.converged and r.method == "newton"
         assert abs(r.lam - reference.lam_star(p)) <= 1e-10
         assert abs(reference.x_max(p, r.lam) - p.x_s) <= 1e-12 + 1e-13
         assert r.lam0 == lam0 and r.history[0].lam == lam0 and r.history[-1].lam == r.lam
         assert r.iterations == len(r.history) - 1
-        # the re-check at 10x tighter integrator tolerances, as solve does it
-        assert r.info["n_check"] == 1 and r.info["decisive_rtol"] == 1e-13
-        assert abs(r.x_max - p.x_s) + r.info["integrator_error_estimate"] <= 1e-12
+        # the decisive stroke at 10x tighter integrator tolerances, as solve's schedule runs
+        # it: the last Newton stroke (folded, n_check 0) or a re-check after it
+        assert r.info["n_check"] in (0, 1) and r.info["decisive_rtol"] == 1e-13
+        assert abs(r.x_max - p.x_s) + (r.info["integrator_error_estimate"] or 0.0) <= 1e-12
         assert r.cause is le.Cause.CONVERGED
         assert r.info["batched"]
-        assert r.n_sim == len(r.history) + 1 - (not reference.moves(p, lam0))   # flat: no stroke
+        assert r.n_sim == len(r.history) + r.info["n_check"] - (not reference.moves(p, lam0))
+        n_folded += r.info["n_check"] == 0
+    assert n_folded >= 5                        # the fold saves a stroke on most
 
 
 def test_solve_many_with_load_matches_solve():
