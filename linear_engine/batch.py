@@ -25,11 +25,16 @@ one point's failure never spoils another's answer.
 
 :func:`solve_many` is Newton (the method of :mod:`linear_engine.solvers.newton`,
 steps in ``mu = lam^2``, bracket and bisection) for many independent
-problems at once, one :func:`simulate_many` call per iteration; a point
-leaves the batch when ``|x_max - x_s| <= tol``. Every answer passes the
-re-check of :func:`~linear_engine.solvers.solve` (the final stroke, and
-for a tol near the integrator's accuracy a stroke at 10x tighter tolerances,
-batched too); a point the batch cannot finish (an integration failure, the
+problems at once, one :func:`simulate_many` call per iteration and
+integrator level; a point leaves the batch when ``|x_max - x_s| <= tol``.
+Every answer passes the re-check of :func:`~linear_engine.solvers.solve`
+(the final stroke, and for a tol near the integrator's accuracy a decisive
+stroke at 10x tighter tolerances with ``|x_max - x_s| + err <= tol``). As
+in ``solve``'s tolerance schedule, a stroke whose residual is predicted
+within ``FOLD tol`` runs at that decisive level, so the last Newton stroke
+is its own re-check; a point that converged on a stroke at the user's level
+is re-checked after it (batched too). The schedule's loose level for far
+iterates is not used. A point the batch cannot finish (an integration failure, the
 flat branch, the head, ``max_iter``, a failed re-check) is solved again by
 ``solve(p, "newton", lam0, ...)``, whose result then fills its slot.
 """
