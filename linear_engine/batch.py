@@ -25,11 +25,16 @@ one point's failure never spoils another's answer.
 
 :func:`solve_many` is Newton (the method of :mod:`linear_engine.solvers.newton`,
 steps in ``mu = lam^2``, bracket and bisection) for many independent
-problems at once, one :func:`simulate_many` call per iteration; a point
-leaves the batch when ``|x_max - x_s| <= tol``. Every answer passes the
-re-check of :func:`~linear_engine.solvers.solve` (the final stroke, and
-for a tol near the integrator's accuracy a stroke at 10x tighter tolerances,
-batched too); a point the batch cannot finish (an integration failure, the
+problems at once, one :func:`simulate_many` call per iteration and
+integrator level; a point leaves the batch when ``|x_max - x_s| <= tol``.
+Every answer passes the re-check of :func:`~linear_engine.solvers.solve`
+(the final stroke, and for a tol near the integrator's accuracy a decisive
+stroke at 10x tighter tolerances with ``|x_max - x_s| + err <= tol``). As
+in ``solve``'s tolerance schedule, a stroke whose residual is predicted
+within ``FOLD tol`` runs at that decisive level, so the last Newton stroke
+is its own re-check; a point that converged on a stroke at the user's level
+is re-checked after it (batched too). The schedule's loose level for far
+iterates is not used. A point the batch cannot finish (an integration failure, the
 flat branch, the head, ``max_iter``, a failed re-check) is solved again by
 ``solve(p, "newton", lam0, ...)``, whose result then fills its slot.
 """
@@ -233,6 +238,9 @@ class _Point:
     stroke: SimResult | None = None
     check: SimResult | None = None  # the decisive stroke, at 10x tighter tolerances
     err: float | None = None        # its estimated error in x_max, m
+    fine: bool = False              # the next stroke at the decisive level (folded check)
+    coarse: SimResult | None = None  # the last stroke at the user's level
+    prev: SimResult | None = None    # the stroke before the last (for the curvature)
 
 
 def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
@@ -268,7 +276,8 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
         "newton"``; ``info["batched"]`` tells whether the batch finished it or
         ``solve`` did), or, where ``solve`` would refuse the point's inputs
         (a ``lam0`` outside its bounds, ``x0`` or ``x_s`` too near a head),
-        that ``ParameterError`` as an object. ``time_s`` of a batched point is
+        that ``ParameterError`` as an object (and where ``solve`` of a point
+        the batch could not finish raised an ``IntegrationError``, that one). ``time_s`` of a batched point is
         the batch's wall time shared equally among its points.
 
     Raises
@@ -280,7 +289,8 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     from .results import Cause, SolveResult
     from .solvers import DEFAULT_TOL, check_inputs, solve
     from .solvers.base import flat_edge, record
-    from .solvers.newton import _step_in_mu
+    from .solvers.base import ESTIMATE_WITHIN, FOLD, TRUSTED_BELOW
+    from .solvers.newton import _predicted, _step_in_mu
     from .limits import check_resolvable
 
     t_start = time.perf_counter()
@@ -305,26 +315,48 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
         points[i] = _Point(q, float(lam0s[i]), float(lam0s[i]), q.lam_min, q.lam_max, guesses[i])
     done: dict[int, _Point] = {}
     active = dict(points)
+    fine_opts = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10)
     for it in range(max_iter + 1):
         if not active:
             break
-        idx = list(active)
-        strokes = simulate_many([active[i].p for i in idx], [active[i].lam for i in idx],
-                                options=opts, t_guesses=[active[i].t_guess for i in idx])
-        for i, s in zip(idx, strokes):
+        # solve's schedule, its fold only: a stroke predicted within FOLD tol of the root
+        # runs at the decisive level (10x tighter), so that it is its own re-check.
+        strokes = {}
+        for fine in (False, True):
+            idx = [i for i in active if active[i].fine == fine]
+            if idx:
+                strokes.update(zip(idx, simulate_many(
+                    [active[i].p for i in idx], [active[i].lam for i in idx],
+                    options=fine_opts if fine else opts,
+                    t_guesses=[active[i].t_guess for i in idx])))
+        for i in list(active):
+            s = strokes[i]
             pt = active[i]
             if not isinstance(s, SimResult):
                 del active[i]                       # head, creep, failure: solve knows
                 continue
             pt.n_sim += s.n_integrations > 0        # the flat branch integrates nothing
             record(pt.history, pt.lam, s.x_max)
-            pt.stroke = s
+            pt.prev, pt.stroke = pt.stroke, s
             if s.moves:
                 pt.t_guess = s.t_turn
             r = s.x_max - pt.p.x_s
-            if abs(r) <= tol:
-                done[i] = active.pop(i)
-                continue
+            if pt.fine:
+                c = pt.coarse                       # Schedule._estimate's rule
+                if s.moves and c is not None and \
+                        abs(s.x_max - c.x_max) <= ESTIMATE_WITHIN * pt.p.x_m:
+                    carried = c.x_max + 0.5 * (c.dx_max_dlam + s.dx_max_dlam) * (s.lam - c.lam)
+                    pt.err, pt.coarse = abs(s.x_max - carried), None
+                if s.moves and abs(r) + (pt.err or 0.0) <= tol:
+                    pt.check = s                    # decisive: no separate re-check
+                    done[i] = active.pop(i)
+                    continue
+            else:
+                if s.moves:
+                    pt.coarse = s
+                if abs(r) <= tol:
+                    done[i] = active.pop(i)
+                    continue
             if it == max_iter:
                 del active[i]
                 continue
@@ -338,16 +370,23 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
                 new = _step_in_mu(lam_f, pt.p.x0 - pt.p.x_s, d_f)
             if new is None or not pt.lo < new < pt.hi:
                 new = 0.5 * (pt.lo + pt.hi)
+                predicted = math.inf
+            else:
+                predicted = _predicted(pt.prev if pt.prev is not None and pt.prev.moves
+                                       else None, s, new, _Level(opts), pt.p.x_m)
             if pt.hi <= pt.lo or new == pt.lam:
                 del active[i]
                 continue
+            if not pt.fine and tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m:
+                pt.fine = predicted <= FOLD * tol   # once fine, the point stays fine
             pt.lam = new
-    _confirm(done, tol, opts)
+    _confirm({i: pt for i, pt in done.items() if pt.check is None}, tol, opts, done)
     fallback = [i for i in points if i not in done]
     shared = (time.perf_counter() - t_start) / max(len(done), 1)
     for i, pt in done.items():
         s = pt.check or pt.stroke                   # the decisive stroke
-        info = {"batched": True, "n_check": int(pt.check is not None),
+        info = {"batched": True, "n_check": int(pt.check is not None
+                                                and pt.check is not pt.stroke),
                 "decisive_rtol": opts.rtol / 10 if pt.check is not None else opts.rtol,
                 "integrator_error_estimate": pt.err}
         out[i] = SolveResult(method="newton", lam=pt.lam, x_max=s.x_max,
@@ -358,23 +397,35 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
                              cause=Cause.CONVERGED, history=tuple(pt.history), lam0=pt.lam0,
                              tol=tol, t_turn=s.t_turn, energy_out=s.energy_out, info=info)
     for i in fallback:
-        r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
-                  max_iter=max_iter)
+        try:
+            r = solve(ps[i], "newton", lam0=lam0s[i], tol=tol, sim_options=sim_options,
+                      max_iter=max_iter)
+        except IntegrationError as exc:             # this point's alone: in its slot
+            out[i] = exc
+            continue
         r.info["batched"] = False
         out[i] = r
     return out
 
 
-def _confirm(done: dict, tol: float, opts: SimOptions) -> None:
+class _Level:
+    """What ``newton._predicted`` reads of a level: its options."""
+
+    def __init__(self, options: SimOptions):
+        self.options = options
+
+
+def _confirm(todo: dict, tol: float, opts: SimOptions, done: dict) -> None:
     """``solve``'s re-check, batched (docs/numerics.md, "Tolerance schedule"):
     for a tol near the integrator's accuracy the decisive stroke is at 10x
-    tighter tolerances, and a point stays converged only if ``|x_max - x_s| +
-    err <= tol`` there, ``err`` the change of ``x_max`` from the stroke the
-    batch ended on (at the same ``lam``); the points where that fails (or
-    the stroke does) leave ``done``.
+    tighter tolerances, and a point of ``todo`` (those of ``done`` that
+    converged on a stroke at the user's level) stays converged only if
+    ``|x_max - x_s| + err <= tol`` there, ``err`` the change of ``x_max``
+    from the stroke the batch ended on (at the same ``lam``); the points
+    where that fails (or the stroke does) leave ``done``.
     """
     from .solvers.base import TRUSTED_BELOW
-    idx = [i for i, pt in done.items() if tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m]
+    idx = [i for i, pt in todo.items() if tol < TRUSTED_BELOW * opts.rtol * pt.p.x_m]
     if not idx:
         return
     fine = dataclasses.replace(opts, rtol=opts.rtol / 10, atol=opts.atol / 10)
