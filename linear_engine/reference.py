@@ -23,7 +23,7 @@ from scipy.optimize import brentq
 from .params import EngineParams, ParameterError
 
 __all__ = ["force", "work", "work_terms", "lam_star", "moves", "x_max", "dx_max_dlam",
-           "t_turn"]
+           "d2x_max_dlam2", "t_turn"]
 
 # Largest k tried for the upper bracket x_m - (x_m - x0) 2^-k; beyond ~50 the
 # point is within a few ulps of x_m and stops being distinct from it.
@@ -360,6 +360,45 @@ def dx_max_dlam(p: EngineParams, lam: float) -> float:
     xm = _turning_point(p, lam)
     kick = work_terms(p, xm)["kick"]
     return 2.0 * lam * kick / float(force(p, xm, lam))
+
+
+def d2x_max_dlam2(p: EngineParams, lam: float) -> float:
+    """Second derivative of the turning point with respect to ``lam``, m.
+
+    ``W(x_max(lam); lam) = 0`` with ``W = W_drive(x) - lam^2 W_kick(x)``
+    differentiated twice in ``lam``::
+
+        F x'' + F_x x'^2 + 2 F_lam x' - 2 W_kick = 0,
+
+    where ``F = W_x`` is the net force, ``F_x`` its slope in ``x``,
+    ``F_lam = -2 lam A P_r(x)`` (the kickback force at ``lam = 1`` times
+    ``-2 lam``) and ``x' = dx_max/dlam``, all at ``x_max``.
+
+    Parameters
+    ----------
+    p : EngineParams
+        Parameter set with ``c_e = 0``.
+    lam : float
+        Bore scale, dimensionless.
+
+    Returns
+    -------
+    float
+        m per unit ``lam^2``; ``0.0`` on the flat branch ``F(x0) <= 0``.
+    """
+    _require_closed_form(p)
+    if not moves(p, lam):
+        return 0.0
+    xm = _turning_point(p, lam)
+    n, A = p.n, p.area
+    drive = A * p.p_l * ((p.x_m + p.p_l_at) / (p.x_m + xm)) ** n + \
+        p.q_in * (n - 1.0) * (p.x_m - p.x_s) ** (n - 1.0) / (p.x_m + xm) ** n
+    kick1 = A * p.p_r * ((p.x_m - p.p_r_at) / (p.x_m - xm)) ** n     # kick force at lam = 1
+    f = float(force(p, xm, lam))
+    f_x = -n * drive / (p.x_m + xm) - lam ** 2 * n * kick1 / (p.x_m - xm)
+    w_kick = work_terms(p, xm)["kick"]
+    d1 = 2.0 * lam * w_kick / f
+    return -(f_x * d1 ** 2 - 4.0 * lam * kick1 * d1 - 2.0 * w_kick) / f
 
 
 def t_turn(p: EngineParams, lam: float) -> float:

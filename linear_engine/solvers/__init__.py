@@ -23,8 +23,8 @@ from .base import Outcome, Problem
 
 __all__ = ["METHODS", "solve", "options_of"]
 
-METHODS = ("heuristic", "newton", "ipopt", "shooting", "collocation", "scipy", "analytic")
-_MODULE = {"scipy": "scipy_baseline"}
+METHODS = ("heuristic", "newton", "newton-fd", "secant", "illinois", "halley", "ipopt", "shooting", "collocation", "scipy", "analytic")
+_MODULE = {"scipy": "scipy_baseline", "newton-fd": "newton_fd"}
 
 _TRY_INTEGRATOR = ("try other integrator options (sim_options; --sim on the command line; "
                    "e.g. a larger max_num_steps) "
