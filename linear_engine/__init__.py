@@ -8,7 +8,7 @@ The public API lives here::
     r = le.solve(p, method="newton", lam0=1.0, tol=1e-10)
     t = le.sweep(p, {"x_m": [0.026, 0.03, 0.034]}, out="map.csv")
 """
-from . import reference
+from . import collection, reference
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
 from .results import Iterate, SolveResult
 from .limits import IntegrationError

@@ -14,8 +14,8 @@ EQ3 = le.EngineParams.from_preset("paper-eq3")
 
 
 def test_methods_are_the_contract():
-    assert le.METHODS == ("heuristic", "newton", "ipopt", "shooting", "collocation", "scipy",
-                          "analytic")
+    assert le.METHODS == ("heuristic", "newton", "newton-fd", "secant", "illinois", "halley",
+                          "ipopt", "shooting", "collocation", "scipy", "analytic")
 
 
 @pytest.mark.parametrize("kw, key", [
