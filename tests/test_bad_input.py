@@ -210,7 +210,7 @@ def test_output_folder_that_is_a_file(capsys, tmp_path, cmd, option):
     (["compare", "--tol", "nan"], ["tol = nan", "finite"]),
     (["solve", "--lam0", "-1"], ["lam0 = -1.0", "must be a finite number > 0"]),
     (["solve", "--tol", "inf"], ["tol = inf", "finite"]),
-    (["solve", "--method", "secant"], ["method = 'secant'", "must be one of", "newton"]),
+    (["solve", "--method", "regula-falsi"], ["method = 'regula-falsi'", "must be one of", "newton"]),
     (["solve", "--option", "s0=-1", "--method", "heuristic"], ["s0 = -1", "must be a finite number > 0"]),
     (["solve", "--option", "bogus=1"], ["bogus = 1", "unknown option of method 'newton'", "max_iter"]),
     (["reproduce", "--preset", "paper-eq3", "--out", "{tmp}/r", "--format", "bmp"],

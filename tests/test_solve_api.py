@@ -19,7 +19,7 @@ def test_methods_are_the_contract():
 
 
 @pytest.mark.parametrize("kw, key", [
-    ({"method": "secant"}, "method"),
+    ({"method": "regula-falsi"}, "method"),
     ({"lam0": 0.0}, "lam0"), ({"lam0": math.nan}, "lam0"), ({"lam0": 4.5}, "lam0"),
     ({"tol": -1.0}, "tol"),
     ({"bogus": 1}, "bogus"), ({"max_iter": 0}, "max_iter"), ({"backend": "x"}, "backend"),
