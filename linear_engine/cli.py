@@ -106,6 +106,11 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--plot", metavar="DIR",
                     help="also write the convergence figure DIR/convergence.<format>")
     format_arg(sp, "format of --plot (default png)")
+    # -- compare --collection (solver study; see _cmd_compare_collection) --
+    sp.add_argument("--collection", nargs="?", const="all", metavar="TAG",
+                    help="every method over the solver-study collection (or its cases with "
+                         "TAG); --plot DIR writes the performance and data profiles")
+    # -- end compare --collection --
     sp.set_defaults(func=cmd_compare)
 
     sp = sub.add_parser("sweep", parents=[common], help="lam* over a grid of operating points",
@@ -374,6 +379,8 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from .comparison import PAPER_LAM, compare
     from .solvers import DEFAULT_TOL
 
+    if getattr(args, "collection", None) is not None:      # compare --collection
+        return _cmd_compare_collection(args)
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
@@ -414,6 +421,45 @@ def cmd_compare(args: argparse.Namespace) -> int:
     if plot_file is not None:
         print(f"convergence figure: {plot_file}")
     return EXIT_OK if c.all_converged else EXIT_FAILED
+
+
+# -- compare --collection (solver study) ---------------------------------------
+def _cmd_compare_collection(args: argparse.Namespace) -> int:
+    """``linear-engine compare --collection [TAG]``: every method over the collection.
+
+    Exit 0 when the study ran (failures are its results, in the table), 2 on bad input.
+    """
+    from . import collection
+    from .solvers import DEFAULT_TOL
+    from .study import run_study
+
+    if args.params or args.set_items or args.sim_items:
+        raise ParameterError("--collection", args.collection, "does not combine with "
+                             "--params, --set or --sim (every case carries its parameters)")
+    lam0, tol = _solver_inputs(args)
+    tag = None if args.collection == "all" else args.collection
+    cases = collection.cases(tag)
+    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    res = run_study(cases, tol=DEFAULT_TOL if tol is None else tol, lam0=lam0,
+                    progress=not args.json)
+    plots = []
+    if plot_dir is not None:
+        from .study_figures import profile_figures
+        plots = profile_figures(res, plot_dir, args.fmt)
+    if args.json:
+        doc = res.to_dict()
+        doc["tag"], doc["lam0"] = tag, lam0
+        doc["plots"] = [str(f) for f in plots]
+        print(json.dumps(jsonable(doc), allow_nan=False))
+        return EXIT_OK
+    print(f"{len(cases)} cases{f' tagged {tag}' if tag else ''}, lam0 = {lam0:g}, "
+          f"tol = {res.tol:g} m; solved = converged and |x_max - x_s| <= 10 tol by the "
+          "reference; strokes and ms are medians over the solved cases")
+    print(res.table())
+    for f in plots:
+        print(f"figure: {f}")
+    return EXIT_OK
+# -- end compare --collection --
 
 
 def cmd_reproduce(args: argparse.Namespace) -> int:
