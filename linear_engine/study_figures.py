@@ -11,7 +11,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .plotting import _new_figure, _save, _styled
+from .plotting import _new_figure, _plain_log_ticks, _save, _styled
 from .study import NOT_STROKE_BASED, StudyResult, data_profile, performance_profile
 
 __all__ = ["profile_figures", "performance_figure", "data_profile_figure",
@@ -121,10 +121,10 @@ def work_precision_figure(points: dict, family: str, path, fmt: str | None = Non
         ax.set_yscale("log")
         ax.set_ylabel("final |lam - lam*| (-)")
     top.set_xscale("log")
+    _plain_log_ticks(top.xaxis)
     top.set_xlabel("wall time per solve (ms)")
     bottom.set_xlabel("strokes simulated per solve")
-    top.set_title(f"work-precision, family '{family}' (medians; tol 1e-4 ... 1e-13 m)",
-                  loc="left")
+    top.set_title(f"work-precision: {family} cases (medians)", loc="left")
     _legend(bottom, fontsize=6)
     return _save(fig, path, fmt)
 
