@@ -7,8 +7,8 @@ finite differences.
 Every method of ``le.study.STUDY_METHODS`` runs with ``solve``'s defaults
 (its re-check schedule: ``|x_max - x_s| <= tol`` by simulating, repeated at
 10x tighter integrator tolerances when tol < 1000 rtol x_m; each method's
-default options; ``lam0 = 1``); newton-fd integrates its strokes without
-sensitivities. A run is *solved* when it converged and the collection's
+default options; ``lam0 = 1``; default ``SimOptions`` for every method's
+strokes, newton-fd's too). A run is *solved* when it converged and the collection's
 reference confirms ``|x_max(lam) - x_s| <= 10 tol`` (``le.study``).
 
 * Profiles at ``tol = 1e-12`` m (the library's default) over every case:
@@ -26,8 +26,8 @@ reference confirms ``|x_max(lam) - x_s| <= 10 tol`` (``le.study``).
   R-order of its running-best error (``growth_order`` of convergence.py).
 * AD vs FD: the forward difference's relative error against the sensitivity
   derivative at ``lam*`` over steps ``1e-1 ... 1e-14`` on three cases; newton
-  vs newton-fd (the textbook ``sqrt(eps)`` step, and the step ``1e-6``) at
-  tol 1e-10 and 1e-13 over every case.
+  vs newton-fd (the textbook ``sqrt(eps)`` step; the step ``1e-6``; strokes
+  without sensitivities) at tol 1e-10 and 1e-13 over every case.
 
 Writes ``study.json`` and the figures into ``--out`` (default
 ``benchmarks/out/study``).
@@ -201,11 +201,14 @@ def fd_curves(cases, out):
 
 def ad_vs_fd(cases):
     out = {}
-    variants = (("newton", "newton", {}), ("newton-fd", "newton-fd", {}),
-                ("newton-fd (fd_step 1e-6)", "newton-fd", {"fd_step": 1e-6}))
+    no_sens = le.SimOptions(sensitivities=False)
+    variants = (("newton", "newton", {}, None), ("newton-fd", "newton-fd", {}, None),
+                ("newton-fd (fd_step 1e-6)", "newton-fd", {"fd_step": 1e-6}, None),
+                ("newton-fd, strokes w/o sensitivities", "newton-fd", {}, no_sens))
     for tol in (1e-10, 1e-13):
-        for label, m, opts in variants:
-            res = study.run_study(cases, (m,), tol=tol, options={m: opts})
+        for label, m, opts, sim in variants:
+            res = study.run_study(cases, (m,), tol=tol, options={m: opts},
+                                  sim_options={m: sim} if sim else None)
             rs = res.records
             fails: dict = {}
             for r in rs:
@@ -296,7 +299,7 @@ def main(argv=None) -> int:
     adfd = ad_vs_fd(adfd_cases)
     print("newton (AD) vs newton-fd over the collection:")
     for k, v in adfd.items():
-        print(f"  {k:32s} solved {v['solved']}/{v['n']}, median strokes {v['median_strokes']}, "
+        print(f"  {k:44s} solved {v['solved']}/{v['n']}, median strokes {v['median_strokes']}, "
               f"total {v['total_strokes_solved']}, median {v['median_ms']:.1f} ms, "
               f"failures {v['failures'] or '-'}")
 

@@ -35,7 +35,7 @@ from .collection import Case
 from .params import ParameterError, check_positive
 from .results import Cause, jsonable
 from .solvers import DEFAULT_TOL, METHODS, solve
-from .stroke import SimOptions, simulate
+from .stroke import simulate
 
 __all__ = ["Record", "StudyResult", "run_study", "STUDY_METHODS", "performance_profile",
            "data_profile", "cause_of", "reference_residual"]
@@ -264,7 +264,7 @@ def _bar(total: int, enabled: bool):
 def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
               tol: float = DEFAULT_TOL, lam0: float = 1.0, *, progress: bool = False,
               on_record: Callable[[Record], None] | None = None,
-              options: dict | None = None) -> StudyResult:
+              options: dict | None = None, sim_options: dict | None = None) -> StudyResult:
     """Every method in ``methods`` on every case, scored against the references.
 
     Parameters
@@ -282,8 +282,11 @@ def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
     on_record : callable, optional
         Called with each Record as it is made.
     options : dict, optional
-        ``{method: {option: value}}``; ``newton-fd`` defaults to strokes without
-        sensitivities (``SimOptions(sensitivities=False)``: it does not use them).
+        ``{method: {option: value}}``.
+    sim_options : dict, optional
+        ``{method: SimOptions}`` for its strokes (default ``SimOptions()``, for
+        newton-fd too: strokes without sensitivities measured ~10x less
+        accurate in ``x_max``, which alone failed tol = 1e-13 m).
 
     Raises
     ------
@@ -298,7 +301,7 @@ def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
             raise ParameterError("method", m, f"must be one of {', '.join(METHODS)}")
     check_positive("tol", tol)
     check_positive("lam0", lam0)
-    options = options or {}
+    options, sim_options = options or {}, sim_options or {}
     records = []
     slopes: dict = {}
     bar = _bar(len(cases) * len(methods), progress)
@@ -310,8 +313,8 @@ def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
                 bar.update(1)
                 if m == "analytic" and p.c_e > 0:
                     continue
-                sim = SimOptions(sensitivities=False) if m == "newton-fd" else None
-                r = solve(p, m, lam0=start, tol=tol, sim_options=sim, **options.get(m, {}))
+                r = solve(p, m, lam0=start, tol=tol, sim_options=sim_options.get(m),
+                          **options.get(m, {}))
                 if p.c_e > 0 and case.name not in slopes:
                     slopes[case.name] = simulate(p, case.lam_star).dx_max_dlam
                 res = reference_residual(case, r.lam, slopes.get(case.name))

@@ -6,9 +6,11 @@ steps in ``mu = lam^2`` and flat-branch handling), so that the two differ in
 the derivative only. Each derivative costs a second stroke at ``lam + h``
 with the usual rule ``h = fd_step max(1, |lam|)``, ``fd_step = sqrt(eps)``
 by default; a backward difference is taken where ``lam + h`` leaves
-``[lam_min, lam_max]`` or its stroke has no turning point. Run it with
-``sim_options=SimOptions(sensitivities=False)`` to integrate the strokes
-without the (unused) sensitivity equations.
+``[lam_min, lam_max]`` or its stroke has no turning point. Its strokes
+integrate the (unused) sensitivity equations unless ``sim_options``
+(``SimOptions(sensitivities=False)``) says otherwise: cheaper strokes, but
+CVODES then controls the error of fewer components and ``x_max`` is less
+accurate (the solver study in the docs measures both).
 """
 from __future__ import annotations
 
