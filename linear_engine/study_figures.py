@@ -40,10 +40,10 @@ def style_of(method: str) -> dict:
     return {"color": c, "marker": m, "linestyle": d}
 
 
-def _legend(ax, **kw):
+def _legend(ax, *handles, **kw):
     """The legend below the axes, clear of the lines (ten methods)."""
     kw.setdefault("fontsize", 6.5)
-    ax.legend(ncol=4, handlelength=2.0, columnspacing=0.8, labelspacing=0.25,
+    ax.legend(*handles, ncol=4, handlelength=2.0, columnspacing=0.8, labelspacing=0.25,
               loc="upper center", bbox_to_anchor=(0.5, -0.2), **kw)
 
 
@@ -125,7 +125,7 @@ def work_precision_figure(points: dict, family: str, path, fmt: str | None = Non
     top.set_xlabel("wall time per solve (ms)")
     bottom.set_xlabel("strokes simulated per solve")
     top.set_title(f"work-precision: {family} cases (medians)", loc="left")
-    _legend(bottom, fontsize=6)
+    _legend(bottom, *top.get_legend_handles_labels(), fontsize=6)
     return _save(fig, path, fmt)
 
 
