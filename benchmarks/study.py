@@ -72,6 +72,7 @@ FAMILIES = {
     and "load" not in c.tags,
 }
 FD_CASES = ("eq3", "eq3-load-40", "eq3-near-head-b")
+HARD = ("eq3-near-flat-a", "eq3-near-head-b", "eq3-cr40", "eq3-n1.01")
 
 
 def by_name():
@@ -244,6 +245,8 @@ def main(argv=None) -> int:
         # up to four cases per family; the load case with n = 1.05 is left out of the
         # sweeps (its scipy solve takes ~30 s a tolerance)
         families = {f: tuple(c for c in allc if rule(c))[:4] for f, rule in FAMILIES.items()}
+        # one case of each hard regime rather than the first four (all near-flat/near-head)
+        families["hard"] = tuple(names[n] for n in HARD)
         order_cases, fd_names, adfd_cases = allc, FD_CASES, allc
     print(f"Solver study: {len(cases)} cases, methods {', '.join(methods)}.")
     print(C.machine_line(C.machine()))
