@@ -254,7 +254,7 @@ def main(argv=None) -> int:
     res, spread, figs = profiles(cases, methods, out, repeats)
     wrong = [r for r in res.records if r.cause == study.WRONG_ANSWER]
     print(f"\nAt tol = {TOL:g} m (lam0 = 1; time: the smaller of {repeats} interleaved runs; "
-          "median ratio of the two runs' times in brackets):")
+          "the spread line: median over cases of the slower / faster of the two runs):")
     print(res.table())
     print("  time spread: " + ", ".join(f"{m} x{s:.2f}" for m, s in spread.items()))
     print(f"  converged but |x_max - x_s| > 10 tol by the reference: {len(wrong)}")
