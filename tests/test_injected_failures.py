@@ -58,7 +58,9 @@ def test_max_iter_one(method):
     assert r.iterations <= 1
     cause = {"heuristic": "max_iter = 1 reached", "newton": "max_iter = 1 reached",
              "ipopt": "Maximum_Iterations_Exceeded", "collocation": "Maximum_Iterations_Exceeded",
-             "shooting": "max_iteration_reached", "scipy": "max_iter = 1"}[method]
+             "shooting": "max_iteration_reached", "scipy": "max_iter = 1",
+             "newton-fd": "max_iter = 1 reached", "secant": "max_iter = 1 reached",
+             "illinois": "max_iter = 1 reached", "halley": "max_iter = 1 reached"}[method]
     assert cause in r.message
 
 
