@@ -125,7 +125,7 @@ def reference_of(p: EngineParams) -> tuple[float, str, float]:
     """
     if p.c_e == 0:
         return reference.lam_star(p), "closed form", 1e-12
-    from .solvers import solve         # the solvers import this package's modules
+    from .solvers import solve         # here: reading the collection needs no CasADi
     a = solve(p, "scipy", tol=1e-12, rtol=1e-13)
     b = solve(p, "newton", lam0=1.0, tol=1e-13)
     if not b.converged:
