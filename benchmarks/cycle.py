@@ -30,7 +30,6 @@ Writes ``cycle.json`` into ``--out``.
 from __future__ import annotations
 
 import functools
-import statistics
 import sys
 
 import _common as C
@@ -53,12 +52,6 @@ def cycle_cases(quick: bool) -> dict:
     return out
 
 
-def spread(times, base) -> dict:
-    r = [t / b for t, b in zip(times, base)]
-    return {"ratio_round_min": min(r), "ratio_round_max": max(r),
-            "ratio_round_median": statistics.median(r)}
-
-
 def bench_design(cases: dict, repeats: int) -> dict:
     out = {}
     for name, (p, x_l, x_r) in cases.items():
@@ -72,7 +65,7 @@ def bench_design(cases: dict, repeats: int) -> dict:
                          "iterations": r.iterations, "n_sim": r.n_sim,
                          "lam_diff_vs_scipy": abs(r.lam - ref.lam),
                          "c_e_rel_diff_vs_scipy": abs(r.free_value - ref.free_value) / ref.free_value,
-                         **stats(times[m], base), **spread(times[m], base)}
+                         **stats(times[m], base)}
                      for m, r in res.items()}
     return out
 
@@ -93,7 +86,7 @@ def bench_operating(repeats: int) -> dict:
             "start": start,
             "runs": {m: {"x_l": r.x_l, "error_m": abs(r.x_l - d.x_l), "converged": r.converged,
                          "iterations": r.iterations, "n_sim": r.n_sim, "mu": r.mu,
-                         **stats(times[m], base), **spread(times[m], base)}
+                         **stats(times[m], base)}
                      for m, r in res.items()}}
 
 

@@ -52,11 +52,6 @@ PROBLEMS = {
 TARGETED = tuple(PROBLEMS)[:2]      # the target is on two varied keys
 
 
-def spread(times, base) -> dict:
-    r = [t / b for t, b in zip(times, base)]
-    return {"ratio_round_min": min(r), "ratio_round_max": max(r)}
-
-
 def main(argv=None) -> int:
     ap = C.parser(__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=None, help="timed rounds (default 5; quick 1)")
@@ -83,7 +78,7 @@ def main(argv=None) -> int:
                          / abs(ref.objective),
                          "keys_rel_diff_vs_slsqp": max(abs(r.varied[q] - ref.varied[q])
                                                        / abs(ref.varied[q]) for q in r.varied),
-                         **stats(times[k], base), **spread(times[k], base)}
+                         **stats(times[k], base)}
                      for k, r in res.items()}
     print(f"\nmaximize power on paper-eq3 (free c_e), {repeats} interleaved rounds; "
           "ratio = median time / SLSQP's [min-max of the per-round ratios]")

@@ -89,9 +89,10 @@ def round_robin(tasks: dict, repeats: int, warmup: int = 2, cpu: dict | None = N
 
 def stats(times: list, base: list, cpu: list | None = None, cpu_base: list | None = None) -> dict:
     med, bmed = statistics.median(times), statistics.median(base)
+    rounds = [t / b for t, b in zip(times, base)]
     out = {"median_s": med, "min_s": min(times), "max_s": max(times), "n": len(times),
-           "ratio": med / bmed,
-           "ratio_paired_median": statistics.median(t / b for t, b in zip(times, base))}
+           "ratio": med / bmed, "ratio_paired_median": statistics.median(rounds),
+           "ratio_round_min": min(rounds), "ratio_round_max": max(rounds)}
     if cpu:
         out.update(cpu_median_s=statistics.median(cpu),
                    cpu_ratio=statistics.median(cpu) / statistics.median(cpu_base))
