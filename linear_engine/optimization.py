@@ -377,7 +377,6 @@ class _Problem:
                    (o2[0] - x_l) / q.x_s, o2[1] * Ts[1] / q.x_s]
             dres = [D1[0], D1[1] * Ts[0] + o1[1] * np.eye(nd)[nd - 2],
                     D2[0], D2[1] * Ts[1] + o2[1] * np.eye(nd)[nd - 1]]
-            targets = [x_r, 0.0, x_l, 0.0]
         else:
             ((o1, D1),) = ends
             y = dict(x_max=o1[0], t_turn=Ts[0], v2=o1[2])
@@ -385,7 +384,6 @@ class _Problem:
             theta = {"lam": lam, **q.resolved()}
             res = [(o1[0] - q.x_s) / q.x_s, o1[1] * Ts[0] / q.x_s]
             dres = [D1[0], D1[1] * Ts[0] + o1[1] * np.eye(nd)[nd - 1]]
-            targets = [q.x_s, 0.0]
         pt = Point(y, dy, dirs, theta, None)
         vals, der = outputs_of(self.problem, pt)
         f = self._scaled(res, vals)
@@ -411,7 +409,6 @@ class _Problem:
                     col = [c / q.x_s for c in col]
                 col += self._scaled_outputs({k: der[k] @ e for k in der})
                 J[:, j] = np.array(col) * self.scale[j]
-        del targets
         return (f, J, vals, None)
 
     def _scaled_outputs(self, d: dict) -> list:
