@@ -220,6 +220,11 @@ def parse_float(key: str, text: str, rule: str = "must be a number") -> float:
         raise ParameterError(key, text, rule) from None
 
 
+def parse_optional(key: str, text: str | None) -> float | None:
+    """:func:`parse_float` of an option that may be absent (None stays None)."""
+    return None if text is None else parse_float(key, text)
+
+
 def split_item(flag: str, item: str, example: str) -> tuple[str, str]:
     """``"KEY=VALUE"`` -> ``(KEY, VALUE)``, or a ParameterError naming ``flag``."""
     key, sep, text = item.partition("=")
@@ -568,15 +573,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
     p = load_params(args)
     grid = parse_grid(args.grid)
-    num = lambda key, text: None if text is None else parse_float(key, text)
     cycle = args.problem == "cycle"
     if args.lam0 is None and not cycle:
         args.lam0 = "1.0"
-    lam0 = num("lam0", args.lam0)
-    tol = num("tol", args.tol)
-    problem_args = dict(problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
-                        x_r=num("x_r", args.x_r))
-    starts = {k: v for k, v in (("lam0", lam0), ("start", num("start", args.start)))
+    lam0 = parse_optional("lam0", args.lam0)
+    tol = parse_optional("tol", args.tol)
+    problem_args = dict(problem=args.problem, free=args.free, x_l=parse_optional("x_l", args.x_l),
+                        x_r=parse_optional("x_r", args.x_r))
+    starts = {k: v for k, v in (("lam0", lam0), ("start", parse_optional("start", args.start)))
               if v is not None}
     if tol is not None or not cycle:
         starts["tol"] = DEFAULT_TOL if tol is None else tol
@@ -679,12 +683,12 @@ def _cmd_compare_cycle(args: argparse.Namespace) -> int:
     from .plotting.sweep_maps import PARAM_UNITS
 
     p = load_params(args)
-    num = lambda key, text: None if text is None else parse_float(key, text)
-    tol = num("tol", args.tol)
+    tol = parse_optional("tol", args.tol)
     free = "c_e" if args.free is None else args.free
     plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
-    c = compare_cycle(p, free=free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
-                      lam0=num("lam0", args.lam0), start=num("start", args.start),
+    c = compare_cycle(p, free=free, x_l=parse_optional("x_l", args.x_l),
+                      x_r=parse_optional("x_r", args.x_r), lam0=parse_optional("lam0", args.lam0),
+                      start=parse_optional("start", args.start),
                       tol=DEFAULT_CYCLE_TOL if tol is None else tol, options=sim_options(args))
     plot_file = None
     if plot_dir is not None:
@@ -813,8 +817,7 @@ def cmd_cycle(args: argparse.Namespace) -> int:
     from .cycle_solvers import DEFAULT_CYCLE_TOL, operating_point, solve_cycle
 
     p = load_params(args)
-    num = lambda key, text: None if text is None else parse_float(key, text)
-    tol = num("tol", args.tol)
+    tol = parse_optional("tol", args.tol)
     tol = DEFAULT_CYCLE_TOL if tol is None else tol
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     if args.operating_point:
@@ -824,14 +827,16 @@ def cmd_cycle(args: argparse.Namespace) -> int:
             if value is not None:
                 raise ParameterError(flag, value, "applies to the design problem only "
                                      "(not with --operating-point)")
-        r = operating_point(p, num("lam", args.lam), x_l0=num("x_l0", args.x_l),
+        r = operating_point(p, parse_optional("lam", args.lam),
+                            x_l0=parse_optional("x_l0", args.x_l),
                             method=args.method, tol=tol, options=sim_options(args))
         q = p
     else:
         if args.lam is not None:
             raise ParameterError("--lam", args.lam, "needs --operating-point (a design finds lam)")
-        r = solve_cycle(p, free=args.free, x_l=num("x_l", args.x_l), x_r=num("x_r", args.x_r),
-                        lam0=num("lam0", args.lam0), start=num("start", args.start),
+        r = solve_cycle(p, free=args.free, x_l=parse_optional("x_l", args.x_l),
+                        x_r=parse_optional("x_r", args.x_r), lam0=parse_optional("lam0", args.lam0),
+                        start=parse_optional("start", args.start),
                         method=args.method, tol=tol, options=sim_options(args))
         q = p.replace(**{r.free: r.free_value}) if r.free_value is not None and \
             r.free_value >= 0 else p
@@ -886,12 +891,12 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     from .sensitivities import sensitivity
 
     p = load_params(args)
-    num = lambda key, text: None if text is None else parse_float(key, text)
     outputs = None if args.outputs is None else [o.strip() for o in args.outputs.split(",")]
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     try:
-        s = sensitivity(p, args.problem, outputs, free=args.free, x_l=num("x_l", args.x_l),
-                        x_r=num("x_r", args.x_r), options=sim_options(args))
+        s = sensitivity(p, args.problem, outputs, free=args.free,
+                        x_l=parse_optional("x_l", args.x_l),
+                        x_r=parse_optional("x_r", args.x_r), options=sim_options(args))
     except ParameterError as exc:
         if exc.key == "p":          # the solve at which to differentiate did not converge
             _print_error(exc.rule)
@@ -971,7 +976,6 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     from .optimization import optimize
 
     p = load_params(args)
-    num = lambda key, text: None if text is None else parse_float(key, text)
     if not args.vary:
         raise ParameterError("--vary", None, "give at least one KEY=LO:HI")
     vary = dict(_parse_vary(t) for t in args.vary)
@@ -982,8 +986,8 @@ def cmd_optimize(args: argparse.Namespace) -> int:
         start[key.strip()] = parse_float(f"--start {key}", value)
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     r = optimize(p, maximize=args.maximize, minimize=args.minimize, vary=vary, constraints=cons,
-                 problem=args.problem, free=args.free, x_l=num("x_l", args.x_l),
-                 x_r=num("x_r", args.x_r), start=start or None, method=args.method,
+                 problem=args.problem, free=args.free, x_l=parse_optional("x_l", args.x_l),
+                 x_r=parse_optional("x_r", args.x_r), start=start or None, method=args.method,
                  options=sim_options(args))
     files = []
     if plot_dir is not None and r.history:
@@ -1047,7 +1051,6 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
     from .optimal_control import optimal_load
 
     p = load_params(args)
-    num = lambda key, text: None if text is None else parse_float(key, text)
     u_max = parse_float("u_max", args.u_max)
     n = parse_float("n_intervals", args.n_intervals)
     if n != int(n):
@@ -1057,7 +1060,7 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
         if not g > 0:
             raise ParameterError("gains", g, "must be force bounds > 0 (N)")
     plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
-    x_l, x_r = num("x_l", args.x_l), num("x_r", args.x_r)
+    x_l, x_r = parse_optional("x_l", args.x_l), parse_optional("x_r", args.x_r)
     if not (isinstance(u_max, float) and u_max > 0):
         raise ParameterError("u_max", u_max, "must be a finite number > 0 (N)")
     passive = solve_cycle(p, free="c_e", x_l=x_l, x_r=x_r)
