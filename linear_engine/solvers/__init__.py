@@ -26,7 +26,8 @@ from .base import Outcome, RootProblem, record
 
 __all__ = ["METHODS", "solve", "options_of", "default_start", "tol_floor", "check_inputs"]
 
-METHODS = ("heuristic", "newton", "newton-fd", "secant", "illinois", "halley", "ipopt", "shooting", "collocation", "scipy", "analytic")
+METHODS = ("heuristic", "newton", "newton-fd", "secant", "illinois", "halley", "ipopt",
+           "shooting", "collocation", "scipy", "analytic")
 _MODULE = {"scipy": "scipy_baseline", "newton-fd": "newton_fd"}
 
 _TRY_INTEGRATOR = ("try other integrator options (sim_options; --sim on the command line; "
