@@ -29,7 +29,7 @@ from . import model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
-from .stroke import SimOptions, _hermite_root      # the stroke's bracketed root of a cubic
+from .stroke import SimOptions, _hermite_root, hermite   # the stroke's cubic interpolant
 
 __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
 
@@ -164,11 +164,6 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
             ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv), grid, full)
 
 
-def _hermite(h, v0, a0, v1, a1):
-    """Coefficients (c3, c2, c1, c0) of the cubic Hermite interpolant of v on s in [0, 1]."""
-    return (2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1), h * a0, v0)
-
-
 def _peak(t, v, a) -> float:
     """Largest ``v`` over the grid samples, refined where ``a`` changes sign (Hermite cubic)."""
     i = int(np.argmax(v))
@@ -176,7 +171,7 @@ def _peak(t, v, a) -> float:
     for j in (i - 1, i):
         if 0 <= j < len(t) - 1 and a[j] >= 0 >= a[j + 1]:
             h = t[j + 1] - t[j]
-            c3, c2, c1, c0 = _hermite(h, v[j], a[j], v[j + 1], a[j + 1])
+            c3, c2, c1, c0 = hermite(h, v[j], a[j], v[j + 1], a[j + 1])
             for s in np.roots([3 * c3, 2 * c2, c1]):
                 if abs(s.imag) < 1e-12 and 0 <= s.real <= 1:
                     s = s.real

@@ -339,10 +339,16 @@ _EST_TH = (np.arange(32) + 0.5) * math.pi / 32
 _EST_C, _EST_S = (1 - np.cos(_EST_TH)) / 2, np.sin(_EST_TH)
 
 
+def hermite(h, v0, a0, v1, a1) -> tuple:
+    """Coefficients ``(c3, c2, c1, c0)`` of the cubic Hermite interpolant of ``v`` over a
+    step of length ``h`` from ``(v0, a0)`` to ``(v1, a1)``: ``v(s h) = c3 s^3 + c2 s^2 +
+    c1 s + c0``, ``s`` in ``[0, 1]``."""
+    return (2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1), h * a0, v0)
+
+
 def _hermite_root(h, v0, a0, v1, a1):
     """Root in (0, h) of the cubic Hermite interpolant of v (v0 > 0 >= v1)."""
-    c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
-    c1 = h * a0                     # v(s h) = c3 s^3 + c2 s^2 + c1 s + v0, s in [0, 1]
+    c3, c2, c1, _ = hermite(h, v0, a0, v1, a1)
     lo, hi, s = 0.0, 1.0, v0 / (v0 - v1)
     for _ in range(60):             # Newton kept inside the sign-change bracket
         f = ((c3 * s + c2) * s + c1) * s + v0
@@ -574,8 +580,7 @@ def _turn_after(h, v0, a0, v1, a1, s_max) -> float | None:
     """
     if not a1 < 0:
         return None
-    c3, c2 = 2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1)
-    c1 = h * a0                     # v(s h) = c3 s^3 + c2 s^2 + c1 s + v0
+    c3, c2, c1, _ = hermite(h, v0, a0, v1, a1)
     s = 1.0 - v1 / (a1 * h)         # the linear extrapolation, then Newton
     for _ in range(20):
         f = ((c3 * s + c2) * s + c1) * s + v0
