@@ -27,7 +27,7 @@ import numpy as np
 
 from .params import ParameterError
 
-__all__ = ["FORMATS", "check_format", "figure_path", "check_folder", "atomic_write",
+__all__ = ["FORMATS", "check_format", "figure_path", "check_folder", "atomic_write", "fsync_folder",
            "jsonable"]
 
 #: Figure formats: PNG (300 dpi), PDF and SVG (vector).
@@ -175,7 +175,7 @@ def atomic_write(path: str | os.PathLike, write: Callable) -> Path:
         except OSError:
             pass
         raise
-    _fsync_folder(path.parent)
+    fsync_folder(path.parent)
     return path
 
 
@@ -186,8 +186,9 @@ def _umask() -> int:
     return mask
 
 
-def _fsync_folder(folder: Path) -> None:
-    """Make the rename itself durable (POSIX); a no-op where folders cannot be opened."""
+def fsync_folder(folder: Path) -> None:
+    """Make a rename or a new name in ``folder`` durable (POSIX); a no-op where folders
+    cannot be opened."""
     try:
         fd = os.open(folder, os.O_RDONLY)
     except OSError:

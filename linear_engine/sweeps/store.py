@@ -38,7 +38,7 @@ import time
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
-from ..io import check_folder
+from ..io import check_folder, fsync_folder
 from ..params import ParameterError
 from .grid import Grid
 from .problems import STROKE_COLUMNS, StrokeSweep, problem_of_header
@@ -291,19 +291,6 @@ def _write_all(fd: int, data: bytes) -> None:
     os.fsync(fd)
 
 
-def _fsync_folder(folder: Path) -> None:
-    try:
-        fd = os.open(folder, os.O_RDONLY)
-    except OSError:                  # pragma: no cover - a platform without folder fds
-        return
-    try:
-        os.fsync(fd)
-    except OSError:                  # pragma: no cover
-        pass
-    finally:
-        os.close(fd)
-
-
 _FLAGS = os.O_RDWR | os.O_APPEND | getattr(os, "O_CLOEXEC", 0)
 
 
@@ -337,7 +324,7 @@ def _create_locked(path: Path, head: bytes) -> int | None:
             os.unlink(tmp)
         except OSError:
             pass
-    _fsync_folder(path.parent)
+    fsync_folder(path.parent)
     return fd
 
 
