@@ -34,8 +34,9 @@ a root in bounds two kinds are counted apart: newton's and the heuristic's
 failures of the tolerance re-check (issue 11 item 1), and those where the
 re-check's own stroke at the returned ``lam`` is off by more than tol by the
 reference (tol finer than the integrator resolves there: honest). Targets:
-no wrong answer; no other failure with a root in bounds for newton,
-heuristic, ipopt and scipy; at most 1% for shooting and collocation.
+no wrong answer; no other failure with a root in bounds (item 1's included)
+for newton, heuristic, ipopt and scipy; at most 1% for shooting and
+collocation.
 
 CI runs ``N_CI`` sets. ``LINEAR_ENGINE_FUZZ=N`` runs N sets instead and
 writes the table (its numbers as ``.json``, one JSON line per failure as
@@ -66,8 +67,8 @@ N_CI = 30
 TOL = 1e-12                 # solve's default
 WRONG = 10 * TOL
 METHODS = ("newton", "heuristic", "ipopt", "shooting", "collocation", "scipy")
-#: Methods that must never fail with a root in bounds, and those allowed 1%.
-STRICT, LENIENT = ("newton", "heuristic", "ipopt", "scipy"), ("shooting", "collocation")
+#: The methods allowed 1% of failures with a root in bounds (the others: none).
+LENIENT = ("shooting", "collocation")
 COLUMNS = ("correct", "wrong", "nc_root", "nc_root_tol_recheck", "nc_root_unresolvable",
            "nc_no_root", "exception")
 
@@ -199,9 +200,8 @@ def cause_of(r) -> str:
 
 
 def _tol_recheck(r) -> bool:
-    """Newton's/the heuristic's failure of the 10x-tighter confirmation (issue 11 item 1)."""
-    return cause_of(r) == "tolerance_not_resolvable" or \
-        "when its tolerances tighten 10x" in r.message
+    """Newton's/the heuristic's failure of the tighter confirmation (issue 11 item 1)."""
+    return cause_of(r) == "tolerance_not_resolvable"
 
 
 def unresolvable(p: le.EngineParams, lam: float) -> bool:
@@ -241,8 +241,9 @@ def campaign(sets, out: Path | None = None) -> tuple[dict, list, dict, int]:
                 if col == "wrong":
                     failures.append({**row, "column": col, "lam": r.lam, "ref_error": err})
             elif has_root:
-                col = "nc_root_tol_recheck" if m in ("newton", "heuristic") and _tol_recheck(r) \
-                    else "nc_root_unresolvable" if unresolvable(p, r.lam) else "nc_root"
+                col = "nc_root_unresolvable" if unresolvable(p, r.lam) \
+                    else "nc_root_tol_recheck" if m in ("newton", "heuristic") and _tol_recheck(r) \
+                    else "nc_root"
                 causes[m][cause_of(r)] += 1
                 failures.append({**row, "column": col, "lam": r.lam, "cause": cause_of(r),
                                  "message": r.message})
@@ -280,10 +281,11 @@ def check_targets(counts, n_root: int) -> list[str]:
         c = counts[m]
         if c["wrong"] or c["exception"]:
             bad.append(f"{m}: {c['wrong']} wrong, {c['exception']} exceptions")
-        if m in STRICT and c["nc_root"]:
-            bad.append(f"{m}: {c['nc_root']} not converged with a root in bounds")
-        if m in LENIENT and c["nc_root"] > 0.01 * n_root:
-            bad.append(f"{m}: {c['nc_root']} of {n_root} not converged with a root in bounds")
+        # A failure the reference confirms (integrator error > tol there) is honest;
+        # every other one with a root in bounds, item 1's included, is spurious.
+        spurious = c["nc_root"] + c["nc_root_tol_recheck"]
+        if spurious > (0.01 * n_root if m in LENIENT else 0):
+            bad.append(f"{m}: {spurious} of {n_root} not converged with a root in bounds")
     return bad
 
 
@@ -336,16 +338,11 @@ def _run_and_check(n: int, out: Path | None, shard: tuple[int, int] = (0, 1)):
 
 
 #: The CI slice's failures with a root in bounds, each with its honest cause: the
-#: slice must show exactly these (a fixed one is to be removed from here).
-KNOWN = {
-    # A loaded stroke from 1.3% of x_m off the left head: the estimate is still
-    # 1.3e-12 m at the 640-interval cap, and simulate's own x_max moves by 6e-13 m
-    # when its tolerances tighten 10x (tol = 1e-12 m is at the integrator's limit).
-    (11, "collocation"): "discretization_error",
-    # lam* ~ 100 and the paper's first step s_0 = 0.5 is absolute: 200 steps of
-    # 0.5 (solvers/heuristic.py, not items 2-5 of issue 11).
-    (27, "heuristic"): "max_iterations",
-}
+#: slice must show exactly these (a fixed one is to be removed from here). Fixed:
+#: set 11, collocation (a long stroke from near the left head: the confirmation
+#: level's error; now polished at the finest level), and set 27, the heuristic
+#: (lam* ~ 100 and an absolute first step: now doubled until the first crossing).
+KNOWN: dict = {}
 
 
 @pytest.mark.slow

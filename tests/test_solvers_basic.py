@@ -84,6 +84,19 @@ def test_heuristic_first_steps_follow_eqs_6_to_8():
     assert h[2].lam == pytest.approx(h[1].lam - s1, rel=1e-15)
 
 
+def test_heuristic_doubles_its_step_until_the_first_crossing():
+    # s0 is absolute: from lam0 = 0.3 with s0 = 0.01 a constant step would need
+    # about 74 steps to reach lam* = 1.04; doubled it crosses after 7 (issue 11,
+    # a fuzz set with lam* ~ 100 ran out of max_iter).
+    r = le.solve(EQ3, "heuristic", 0.3, s0=0.01, max_iter=30)
+    assert r.converged, r.message
+    steps = [b.lam - a.lam for a, b in zip(r.history, r.history[1:])]
+    first_cross = next(k for k, (a, b) in enumerate(zip(r.history, r.history[1:]))
+                       if (a.x_max - EQ3.x_s) * (b.x_max - EQ3.x_s) < 0)
+    assert steps[:first_cross + 1] == pytest.approx([0.01 * 2 ** k for k in range(first_cross + 1)])
+    assert first_cross == 6 and abs(r.lam - ref.lam_star(EQ3)) <= 1e-9
+
+
 def test_scipy_counts_every_integration():
     r = le.solve(EQ3, "scipy", 1.0)
     # One solve_ivp call per evaluated lam (all move), plus the re-check by simulate.

@@ -48,7 +48,8 @@ def test_newton_spends_no_stroke_twice(name, lam0):
     # confirmation stroke after it), which ran at the decisive level.
     assert r.n_sim == len(r.history) == len({h.lam for h in r.history}) == sum(levels)
     assert r.info["n_check"] == 0 and r.history[-1].lam == r.lam
-    assert levels[-1] >= 1 and r.info["decisive_rtol"] == le.SimOptions().rtol / 10
+    assert levels[-2] >= 1 and r.info["decisive_rtol"] == le.SimOptions().rtol / 10
+    assert levels[-1] == 0                  # no escalation to the finest level here
     # The early iterates, far from the root, ran at the loose level.
     assert levels[0] >= 1
     # Fewer strokes than iterating at the user's level and confirming after.
@@ -66,7 +67,7 @@ def test_heuristic_counts_its_strokes(name):
 def test_a_tol_the_user_level_resolves_needs_no_tighter_stroke():
     r = le.solve(EQ3, "newton", tol=1e-9)
     assert r.converged and r.info["decisive_rtol"] == le.SimOptions().rtol
-    assert r.info["strokes_per_level"][-1] == 0      # no stroke at rtol / 10
+    assert r.info["strokes_per_level"][-2:] == [0, 0]   # no stroke at rtol / 10 or / 100
 
 
 # -- integrator error never decides ----------------------------------------------------------------
@@ -78,7 +79,7 @@ def test_within_tol_at_a_coarse_level_is_not_converged():
     prob = _problem(EQ3)
     sched = Schedule(prob)
     lam = reference.lam_star(EQ3)
-    loose, base, fine = prob.levels
+    loose, base, fine, finest = prob.levels
     assert sched.decisive is fine
     x, s, ev = sched.x_max(lam, predicted=1.0)          # far: the loose level
     assert ev is loose
@@ -96,7 +97,7 @@ def test_error_estimate_from_the_change_against_a_coarser_stroke():
     lam = reference.lam_star(EQ3)
     sched.x_max(lam + 1e-9, predicted=1e-6)             # the user's level
     sched.x_max(lam, predicted=0.0)                     # decisive
-    true_fine = abs(prob.levels[-1](lam).x_max - reference.x_max(EQ3, lam))
+    true_fine = abs(prob.levels[-2](lam).x_max - reference.x_max(EQ3, lam))
     # The estimate bounds the decisive level's true error (closed form) and is
     # far below tol here.
     assert sched.err is not None and true_fine <= sched.err + 1e-14 and sched.err < 1e-13
@@ -104,20 +105,21 @@ def test_error_estimate_from_the_change_against_a_coarser_stroke():
 
 @pytest.mark.parametrize("rtol", [1e-12, 1e-10])
 def test_tol_the_integrator_cannot_resolve_is_an_honest_failure(rtol):
-    # 1e-15 m is above the floor (4 eps x_m) but below the decisive level's
-    # error (rtol / 10): said so, after a few strokes, and the closed form
-    # confirms that the integrator's error at that lam exceeds tol.
+    # tol = 1e-4 rtol m is above the floor (4 eps x_m) but below the error of
+    # the confirmation level (rtol / 10) and of the finest (rtol / 100), to
+    # which the solve escalates: said so, after a few strokes, and the closed
+    # form confirms that the integrator's error at that lam exceeds tol.
     opts = le.SimOptions(rtol=rtol, atol=rtol / 100)
-    r = le.solve(EQ3, "newton", tol=1e-15, sim_options=opts)
-    assert r.info["decisive_rtol"] == pytest.approx(rtol / 10)
-    assert not r.converged and r.cause is Cause.TOL_NOT_RESOLVABLE and r.n_sim <= 8
+    r = le.solve(EQ3, "newton", tol=1e-4 * rtol, sim_options=opts)
+    assert r.info["decisive_rtol"] == pytest.approx(rtol / 100)
+    assert not r.converged and r.cause is Cause.TOL_NOT_RESOLVABLE and r.n_sim <= 10
     assert "loosen tol" in r.message
-    fine = dataclasses.replace(opts, rtol=rtol / 10, atol=opts.atol / 10)
+    fine = dataclasses.replace(opts, rtol=rtol / 100, atol=opts.atol / 100)
     true_err = abs(le.simulate(EQ3, r.lam, options=fine).x_max - reference.x_max(EQ3, r.lam))
     assert true_err > r.tol
     assert r.info["integrator_error_estimate"] == pytest.approx(true_err, rel=0.5)
-    # A tol above that error converges, right by the closed form.
-    r = le.solve(EQ3, "newton", tol=20 * true_err, sim_options=opts)
+    # A tol above the estimate converges, right by the closed form.
+    r = le.solve(EQ3, "newton", tol=2 * r.info["integrator_error_estimate"], sim_options=opts)
     assert r.converged and abs(reference.x_max(EQ3, r.lam) - EQ3.x_s) <= r.tol
 
 

@@ -175,11 +175,19 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
                 # The decisive level: a stroke the method ended on is reused (cached).
                 s = prob.stroke(lam, prob.decisive)
                 err = _error_estimate(prob, s, info)
-                if abs(s.x_max - p.x_s) <= prob.tol < abs(s.x_max - p.x_s) + err:
+                if abs(s.x_max - p.x_s) + err > prob.tol and \
+                        abs(s.x_max - p.x_s) <= POLISH_WITHIN * prob.tol:
                     # Close, but not with the integrator's error added: polish
                     # at the decisive level rather than fail (a method that
-                    # chose no tolerances stopped on its own, looser, view).
+                    # chose no tolerances stopped on its own, looser, view),
+                    # and where that level's error is the obstacle, at the
+                    # finest (RootProblem.escalate).
                     s = _polish(prob, s, err, out.history, info)
+                    if abs(s.x_max - p.x_s) + err > prob.tol and prob.escalate():
+                        fine = prob.stroke(s.lam, prob.decisive)
+                        # the change bounds the coarser level's error: the finer one's is below
+                        err = info["integrator_error_estimate"] = abs(fine.x_max - s.x_max)
+                        s = _polish(prob, fine, err, out.history, info)
                     lam = s.lam
                 x_max, t_turn, energy = s.x_max, s.t_turn, s.energy_out
                 converged = abs(x_max - p.x_s) + err <= prob.tol
@@ -187,7 +195,8 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
                     cause, failure = Cause.TOL_NOT_RESOLVABLE, (
                         f"|x_max - x_s| = {abs(x_max - p.x_s):.2g} m at lam = {lam!r} but "
                         f"simulate's own error there is ~{err:.2g} m (from the change of x_max "
-                        f"when its tolerances tighten 10x): together more than tol = "
+                        f"when its tolerances tighten {100 if prob.escalated else 10}x): together "
+                        f"more than tol = "
                         f"{prob.tol:g} m; loosen tol (or tighten sim_options)")
             except IntegrationError as exc:
                 if failure is None:
@@ -215,9 +224,10 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
                        energy_out=float(energy), info=info)
 
 
-#: Newton steps ``_finish`` may add at the decisive level to an answer within tol
-#: whose residual plus the integrator's error is not.
-POLISH_STEPS = 3
+#: Newton steps ``_finish`` may add at the decisive level (and as many at the finest)
+#: to an answer within ``POLISH_WITHIN tol`` whose residual plus the integrator's
+#: error is not within tol: the method's own, looser, view of x_max stopped it there.
+POLISH_STEPS, POLISH_WITHIN = 3, 10.0
 
 
 def _polish(prob: RootProblem, s, err: float, history: list, info: dict):
@@ -225,8 +235,8 @@ def _polish(prob: RootProblem, s, err: float, history: list, info: dict):
     its derivative) until ``|x_max - x_s| + err <= tol``, while the residual
     falls and ``lam`` stays in the bounds; the last stroke reached."""
     p = prob.p
-    info["n_polish"] = 0
-    while info["n_polish"] < POLISH_STEPS and abs(s.x_max - p.x_s) + err > prob.tol:
+    info["n_polish"] = done = info.get("n_polish", 0)
+    while info["n_polish"] < done + POLISH_STEPS and abs(s.x_max - p.x_s) + err > prob.tol:
         r, slope = s.x_max - p.x_s, s.dx_max_dlam
         lam = s.lam - r / slope if math.isfinite(slope) and slope else math.nan
         if not p.lam_min <= lam <= p.lam_max:

@@ -15,7 +15,7 @@ if TYPE_CHECKING:       # CasADi only where it is used: the SciPy baseline impor
     from ..xmax import XmaxEvaluator
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(eq=False)
 class RootProblem:
     """One root-finding problem ``x_max(lam) = x_s`` on ``[lam_min, lam_max]``.
 
@@ -31,8 +31,11 @@ class RootProblem:
         methods that evaluate ``x_max`` go through it.
     levels : tuple of XmaxEvaluator
         The integrator levels of :class:`Schedule`, loosest first (``ev``
-        among them, the confirmation level, ``ev``'s tolerances / 10, last).
-        Built from ``ev`` when not given.
+        among them, then ``ev``'s tolerances / 10, the confirmation level,
+        and / 100, the level a failed confirmation escalates to). Built from
+        ``ev`` when not given.
+    escalated : bool
+        Whether :meth:`escalate` made the finest level the decisive one.
     """
 
     p: EngineParams
@@ -40,10 +43,11 @@ class RootProblem:
     tol: float
     ev: XmaxEvaluator
     levels: tuple = ()
+    escalated: bool = False
 
     def __post_init__(self):
         if not self.levels:
-            object.__setattr__(self, "levels", _levels(self.p, self.ev))
+            self.levels = _levels(self.p, self.ev)
 
     @property
     def n_sim(self) -> int:
@@ -54,11 +58,26 @@ class RootProblem:
     def decisive(self) -> XmaxEvaluator:
         """The loosest level whose ``x_max`` may decide ``|x_max - x_s| <= tol``
         (its error far below tol: ``tol >= TRUSTED_BELOW rtol x_m``), else the
-        confirmation level (the finest)."""
-        for ev in self.levels:
+        confirmation level; the finest once :meth:`escalate` has run."""
+        if self.escalated:
+            return self.levels[-1]
+        for ev in self.levels[:-1]:
             if self.tol >= TRUSTED_BELOW * ev.options.rtol * self.p.x_m:
                 return ev
-        return self.levels[-1]
+        return self.levels[-2]
+
+    def escalate(self) -> bool:
+        """Make the finest level decisive, if it is not already; whether it changed.
+
+        For an iterate whose residual is within tol but whose decisive level's
+        error estimate is not: that is the integrator's limit at that level,
+        not the method's (``TRUSTED_BELOW`` is conservative; an x_m of tens of
+        cm with a start near the left head put rtol 1e-13 there at tol 1e-12 m).
+        """
+        if self.escalated or self.decisive is self.levels[-1]:
+            return False
+        self.escalated = True
+        return True
 
     def stroke(self, lam: float, ev: XmaxEvaluator | None = None) -> SimResult:
         """``ev(lam)`` (default ``self.ev``); a level's first stroke starts its
@@ -145,15 +164,16 @@ ESTIMATE_WITHIN = 1e-6
 
 
 def _levels(p: EngineParams, ev: XmaxEvaluator) -> tuple:
-    """``(loose, ev, fine)`` evaluators (``loose`` left out where it would equal ``ev``)."""
+    """``(loose, ev, fine, finest)`` evaluators (``loose`` left out where it would equal
+    ``ev``): ``fine`` and ``finest`` at ``ev``'s tolerances / 10 and / 100."""
     from ..xmax import XmaxEvaluator
     o = ev.options
+
+    def scaled(f):
+        return XmaxEvaluator(p, dataclasses.replace(o, rtol=o.rtol * f, atol=o.atol * f))
     rt = max(o.rtol, min(LOOSE_FACTOR * o.rtol, LOOSE_RTOL))
-    fine = XmaxEvaluator(p, dataclasses.replace(o, rtol=o.rtol / 10, atol=o.atol / 10))
-    if rt == o.rtol:
-        return ev, fine
-    loose = XmaxEvaluator(p, dataclasses.replace(o, rtol=rt, atol=o.atol * rt / o.rtol))
-    return loose, ev, fine
+    finer = (scaled(0.1), scaled(0.01))
+    return (ev, *finer) if rt == o.rtol else (scaled(rt / o.rtol), ev, *finer)
 
 
 class Schedule:
@@ -178,6 +198,7 @@ class Schedule:
         self._coarse: SimResult | None = None   # the last stroke below the decisive level
         self._coarse_ev: XmaxEvaluator | None = None
         self.n_again = 0                        # strokes repeated at the decisive level
+        self._last: SimResult | None = None     # the last decisive stroke
 
     def level(self, predicted: float) -> XmaxEvaluator:
         """The level for a stroke whose residual is predicted to be ``predicted`` m."""
@@ -205,6 +226,7 @@ class Schedule:
         if s is not None and s.moves and math.isfinite(s.dx_max_dlam):
             if ev is self.decisive:
                 self._estimate(s)
+                self._last = s
             else:
                 self._coarse, self._coarse_ev = s, ev
         return x, s, ev
@@ -233,8 +255,15 @@ class Schedule:
         return ev is self.decisive or abs(r) >= TRUSTED_BELOW * ev.options.rtol * self.prob.p.x_m
 
     def unresolvable(self) -> str | None:
-        """Why tol cannot be resolved (a TOL_NOT_RESOLVABLE failure) once ``err >= tol``."""
+        """Why tol cannot be resolved (a TOL_NOT_RESOLVABLE failure) once ``err >= tol``
+        at the finest level. At a coarser one the finest becomes decisive
+        (:meth:`RootProblem.escalate`), its error estimated from the last
+        decisive stroke, and the method goes on: None."""
         if self.err is None or self.err < self.prob.tol:
+            return None
+        if self.prob.escalate():
+            self._coarse, self._coarse_ev = self._last, self.decisive
+            self.decisive, self.err = self.prob.decisive, None
             return None
         o = self.decisive.options
         return (f"simulate's own error in x_max at rtol {o.rtol:g} is ~{self.err:.2g} m "

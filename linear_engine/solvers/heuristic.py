@@ -17,6 +17,11 @@ The paper gives no initial step, no stopping rule and nothing that keeps
 ``lam`` inside its own bounds (Eq. 4). What is added here, and only this:
 
 * ``s_0`` (option ``s0``, default 0.5, see :class:`Options`);
+* until the first step that crosses the root, Eq. 8 doubles the step instead
+  of keeping it: ``s_0`` is absolute, and a root far from ``lam_0`` in units
+  of it (``lam* ~ 100`` from ``lam_0 = 10``) is then reached in
+  ``log2(|lam_0 - lam*| / s_0)`` steps rather than ``|lam_0 - lam*| / s_0``.
+  After the first crossing Eqs. 7 and 8 act as written;
 * stop when ``|x_max(lam_j) - x_s| <= tol`` (``tol`` of ``solve``), decided
   at the integrator tolerances of :class:`~.base.Schedule` (which also picks
   looser ones for the early steps), or after ``max_iter`` steps (a failure);
@@ -31,8 +36,8 @@ The paper gives no initial step, no stopping rule and nothing that keeps
 
 The flat branch (``F(x0) <= 0``: the piston does not move, ``x_max = x0 <
 x_s``) needs nothing more: there ``p_j = -1``, which is the right way, and
-Eq. 8 keeps a constant step, so within ``(lam_j - lam_min) / s_j`` steps the
-piston moves or the iterate sits on ``lam_min`` pointing outward and stops.
+the doubled step reaches, within ``log2((lam_j - lam_min) / s_j)`` steps, a
+``lam`` where the piston moves or the bound ``lam_min``, pointing outward.
 """
 from __future__ import annotations
 
@@ -54,9 +59,9 @@ class Options:
         Default 0.5: ``lam`` is O(1), and from the paper's starts ``lam_0 = 1``
         and ``2`` a step of 0.5 crosses the root of both presets (``lam* =
         1.040`` and ``1.461``) within two steps, after which Eq. 7 shrinks it.
-        A much smaller step spends ``|lam_0 - lam*| / s_0`` evaluations at
-        constant step (Eq. 8) before the first crossing; a larger one only
-        overshoots further on the first step (the bounds clip it).
+        A much smaller step spends ``log2(|lam_0 - lam*| / s_0)`` evaluations
+        doubling before the first crossing; a larger one only overshoots
+        further on the first step (the bounds clip it).
     max_iter : int
         Most steps (each one stroke). Default 200, far more than the ~10-15
         the presets need, so that reaching it means something is wrong.
@@ -93,7 +98,7 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
     # go on with that value.
     x, _, ev = sched.x_max(lam, sure=True)
     record(history, lam, x)
-    r_prev = None
+    r_prev, crossed = None, False
     for it in range(opts.max_iter + 1):
         r = x - x_s
         if sched.converged(r, ev):
@@ -125,7 +130,9 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
                                    sure=True)
         record(history, new, x_new)
         if (x_s - x) * (x_s - x_new) < 0:                       # Eq. 7
-            step = step * abs(x_s - x_new) / abs(x - x_new)
+            step, crossed = step * abs(x_s - x_new) / abs(x - x_new), True
+        elif not crossed:                                       # no bracket yet
+            step *= 2.0
         # else Eq. 8: the step is kept
         lam, x, r_prev = new, x_new, abs(r)
     return done(opts.max_iter, cause=Cause.MAX_ITERATIONS,

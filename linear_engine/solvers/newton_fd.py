@@ -84,7 +84,7 @@ class _FDStroke:
         return fd_slope(self._prob, self._s.lam, self._s.x_max, self._prob.rel_step, self._ev)
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclasses.dataclass(eq=False)
 class _FDProblem(RootProblem):
     """A RootProblem whose strokes carry the forward-difference slope as ``dx_max_dlam``."""
 
@@ -98,5 +98,6 @@ class _FDProblem(RootProblem):
 def run(prob: RootProblem, opts: Options) -> Outcome:
     fd = _FDProblem(prob.p, prob.lam0, prob.tol, prob.ev, prob.levels, rel_step=opts.fd_step)
     out = newton.run(fd, newton.Options(max_iter=opts.max_iter))
+    prob.escalated = fd.escalated           # solve's re-check at the level newton ended on
     out.info["fd_step"] = opts.fd_step
     return out
