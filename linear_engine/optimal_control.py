@@ -290,17 +290,28 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
     pc = p.replace(c_e=0.0)
     nan = math.nan
     cause, message, res, coarse = Cause.CONVERGED, "", None, None
-    try:
-        g = _guess_from_passive(c, pc, n_intervals // 2)
-        coarse = _solve(pc, float(u_max), x_l, x_r, n_intervals // 2, g)
-        g2 = _guess_from(coarse, n_intervals, g["T_ref"], g["v_ref"], g["P_ref"], p.x_m)
-        res = _solve(pc, float(u_max), x_l, x_r, n_intervals, g2)
-    except RuntimeError as exc:
-        cause = Cause.SOLVER_FAILURE
-        line = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
-        message = (f"not converged ({cause.value}): IPOPT did not solve the collocation NLP "
-                   f"({line}); u_max = {u_max:g} N may be too small to stop the piston at the "
-                   "targets (raise u_max), or try other n_intervals")
+    # Without viscous friction every cycle with these turning points hands the
+    # generator the same energy, the passive design's (the heat's work less
+    # the Coulomb friction's), and |u| <= u_max takes at most u_max a metre.
+    u_least = c.energy_out / (2.0 * (x_r - x_l)) if p.c_f == 0 else 0.0
+    if u_max < u_least:
+        cause = Cause.NO_PERIODIC_ORBIT
+        message = (f"not converged ({cause.value}): no cycle with |u| <= u_max = {u_max:g} N "
+                   f"holds x_l = {x_l:g} m and x_r = {x_r:g} m: the generator must take "
+                   f"{c.energy_out:.6g} J a cycle over 2 (x_r - x_l) = {2 * (x_r - x_l):.6g} m "
+                   f"of travel, which needs u_max >= {u_least:.6g} N (raise u_max)")
+    else:
+        try:
+            g = _guess_from_passive(c, pc, n_intervals // 2)
+            coarse = _solve(pc, float(u_max), x_l, x_r, n_intervals // 2, g)
+            g2 = _guess_from(coarse, n_intervals, g["T_ref"], g["v_ref"], g["P_ref"], p.x_m)
+            res = _solve(pc, float(u_max), x_l, x_r, n_intervals, g2)
+        except RuntimeError as exc:
+            cause = Cause.SOLVER_FAILURE
+            line = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            message = (f"not converged ({cause.value}): IPOPT did not solve the collocation "
+                       f"NLP ({line}); u_max = {u_max:g} N may be too small to stop the piston "
+                       "at the targets (raise u_max), or try other n_intervals")
     if res is None:
         return OptimalLoadResult(float(u_max), nan, x_l, x_r, nan, nan, nan, nan, nan, c.power,
                                  c.free_value, c.lam, nan, nan, n_intervals, *([np.zeros(0)] * 6),

@@ -99,6 +99,19 @@ def test_gain_grows_with_u_max_and_stays_bounded():
     assert gains[0] < gains[1] < gains[2] < 0.5
 
 
+def test_a_u_max_below_the_cycles_energy_is_reported_without_iterating():
+    # No viscous friction: every cycle between the targets hands the generator the
+    # passive design's energy, and |u| <= u_max takes at most 2 u_max (x_r - x_l).
+    c = le.solve_cycle(P, free="c_e")
+    u_least = c.energy_out / (4 * P.x_s)
+    r = le.optimal_load(P, u_max=0.95 * u_least, passive=c)
+    assert not r.converged and r.cause == "no_periodic_orbit" and r.iterations == 0
+    assert f"u_max >= {u_least:.6g} N" in r.message and "raise u_max" in r.message
+    # Just above the bound a cycle exists, and it gives more than the passive power.
+    r = le.optimal_load(P, u_max=1.1 * u_least, passive=c, n_intervals=20)
+    assert r.converged and r.power > c.power
+
+
 def test_bad_input():
     for bad in (0.0, -5.0, math.nan, True):
         with pytest.raises(le.ParameterError, match="u_max"):

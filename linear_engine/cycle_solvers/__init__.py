@@ -299,12 +299,12 @@ def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,
         Bore scale, dimensionless.
     x_l0 : float, optional
         Start of ``x_L``, m; default ``-x_s``.
-    method : {"newton", "scipy", "march"}
+    method : {"newton", "ipopt", "shooting", "scipy", "march"}
     tol : float
         Tolerance on the dead-centre drift ``|x_L' - x_L|``, m.
     options : SimOptions, optional
     **method_options
-        ``max_iter`` (newton), ``max_cycles`` and ``progress`` (march).
+        ``max_iter`` (newton, ipopt, shooting), ``max_cycles`` and ``progress`` (march).
 
     Returns
     -------
