@@ -193,7 +193,7 @@ class _Batch:
         """One stacked CVODES call for the requests of the points ``idx``."""
         sts = [self.plans[i].st for i in idx]
         scales = [st.scale(current[i][1]) for st, i in zip(sts, idx)]
-        x0s = [current[i][0][:4] / sc for i, sc in zip(idx, scales)]
+        x0s = [current[i][0] / sc for i, sc in zip(idx, scales)]
         pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
         copies = _copies(len(idx))
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
@@ -206,11 +206,8 @@ class _Batch:
                 self._alone(i)
             return
         n = len(idx)
-        ws = np.array(r["xf"])[:4 * n].reshape(n, 4, -1) * np.array(scales)[:, :, None]
-        if sts[0].ny > 4:               # the quadrature, accumulated from each w0's
-            q = np.array(r["qf"])[:n].reshape(n, 1, -1)
-            ws = np.concatenate((ws, q + np.array([current[i][0][4] for i in idx])[:, None, None]),
-                                axis=1)
+        ny = sts[0].ny
+        ws = np.array(r["xf"])[:ny * n].reshape(n, ny, -1) * np.array(scales)[:, :, None]
         finite = np.isfinite(ws).all(axis=(1, 2))
         for j, (i, st) in enumerate(zip(idx, sts)):
             w0, T, _ = current[i]

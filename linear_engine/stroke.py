@@ -18,7 +18,7 @@ No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
 load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
 from the closed-form kickback work and ``dE_v/dlam = int 2 (c_e + c_f) v Sv
-dt`` (a quadrature, integrated only when ``c_e + c_f > 0``; ``E_v`` the
+dt`` (a fifth state, integrated only when ``c_e + c_f > 0``; ``E_v`` the
 work of the velocity-proportional forces, of which the load's share
 ``c_e / (c_e + c_f)`` is ``energy_out``).
 
@@ -139,13 +139,13 @@ class SimResult:
 # -- the integrator --------------------------------------------------------
 # Scaled state y = [x/x_m, v*T/x_m, Sx/x_m, Sv*T/x_m] over tau in [0, 1]:
 # every component is O(1) and the horizon T is a parameter. With a load (or
-# viscous friction) and sensitivities one quadrature accumulates dE_v/dlam =
-# int 2 (c_e + c_f) v Sv dt, J; everything else the turn needs follows from
-# the energy balance in closed form (see _balance).
+# viscous friction) and sensitivities a fifth state accumulates dE_v/dlam =
+# int 2 (c_e + c_f) v Sv dt, J (scaled by Q_SCALE); everything else the turn
+# needs follows from the energy balance in closed form (see _balance).
 
 def _ode(opts: SimOptions, load: bool):
-    """``(y, par, dy/dtau, quad)`` of one scaled stroke, ``par = [lam, T, EngineParams
-    values]``; ``quad`` (None without it) is ``d/dtau`` of ``dE_v/dlam``, J."""
+    """``(y, par, dy/dtau)`` of one scaled stroke, ``par = [lam, T, EngineParams
+    values]``; with a load and sensitivities ``y[4]`` is ``Q_SCALE dE_v/dlam``, J."""
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
@@ -158,19 +158,26 @@ def _ode(opts: SimOptions, load: bool):
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
                         ca.vertcat(unscale * y[:2], unscale * y[2:4]))
-    quad = None
     if load and opts.sensitivities:
         # the velocity-proportional forces (load, viscous friction) alike
         v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
-        quad = T * 2 * (P.c_e + P.c_f) * v * sv
-    return y, ca.vertcat(lam, T, pvec), dyn, quad
+        q = ca.SX.sym("q")
+        y, dyn = ca.vertcat(y, q), ca.vertcat(dyn, Q_SCALE * T * 2 * (P.c_e + P.c_f) * v * sv)
+    return y, ca.vertcat(lam, T, pvec), dyn
 
 
-# dE_v/dlam is a CVODES quadrature (not error-controlled, so it does not
-# change the steps): as a fifth state it measured faster (0.75 against 1.15
-# ms a grid pass with a load) but moved x_max by ~1e-13 m through the steps
-# its error weight chose, which the solvers' tests at tol = 1e-12 m (and the
-# tolerance schedule's error estimates) did not bear.
+#: dE_v/dlam is a fifth state scaled by Q_SCALE, so that its error weight is
+#: nil and CVODES chooses the steps by the four others alone (floating point
+#: keeps its relative precision at any scale). A CVODES quadrature did the
+#: same at 1.5x the cost of the grid pass (0.77 against 1.17 ms with a load);
+#: an unscaled fifth state moved x_max by ~1e-13 m through its error weight.
+Q_SCALE = 1e-30
+
+
+def _norm_factor(ny: int) -> float:
+    """The factor on rtol and atol that keeps CVODES's error test (a weighted RMS over
+    all ``ny`` states) that of the four physical ones, with the fifth's error nil."""
+    return math.sqrt(4 / ny) if ny > 4 else 1.0
 
 def _rows(opts: SimOptions, load: bool) -> int:
     """Rows of a stroke's physical state: ``x, v, Sx, Sv`` (and ``dE_v/dlam``)."""
@@ -181,21 +188,17 @@ def _rows(opts: SimOptions, load: bool) -> int:
 def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     """The grid and end-point integrators of one stroke, or of ``copies`` stacked
     strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
-    y, par, dyn, quad = _ode(opts, load)
+    y, par, dyn = _ode(opts, load)
+    ny = y.numel()
     if copies > 1:
-        outs = [dyn] if quad is None else [dyn, quad]
-        one = ca.Function("stroke_rhs", [y, par], outs)
-        ny, npar = y.numel(), par.numel()
+        one = ca.Function("stroke_rhs", [y, par], [dyn])
+        npar = par.numel()
         y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
-        mapped = one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies))
-        mapped = mapped if isinstance(mapped, (list, tuple)) else [mapped]
-        dyn = ca.vec(mapped[0])
-        quad = None if quad is None else ca.vec(mapped[1])
+        dyn = ca.vec(one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies)))
     dae = {"x": y, "p": par, "ode": dyn}
-    if quad is not None:
-        dae["quad"] = quad
     grid = _grid(opts.n_grid)
-    cv = cvodes.options(opts)
+    f = _norm_factor(ny)
+    cv = cvodes.options(dataclasses.replace(opts, rtol=opts.rtol * f, atol=opts.atol * f))
     # One integrator with the output grid (bracketing, trajectory), one with
     # the end point only (the short Newton steps: half the call's overhead).
     return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
@@ -242,8 +245,9 @@ class _Stroke:
         return float(model.force(self.p, x, v, self.lam)) / self.p.m_s
 
     def scale(self, T: float) -> np.ndarray:
+        """Physical state per scaled state (``ny`` rows)."""
         xm = self.p.x_m
-        return np.array([xm, xm / T, xm, xm / T])
+        return np.array([xm, xm / T, xm, xm / T, 1.0 / Q_SCALE][:self.ny])
 
     def run(self, w0: np.ndarray, T: float, end_only: bool = False):
         """Integrate from physical ``w0 = [x, v, Sx, Sv(, dE_load/dlam)]`` over ``T`` seconds.
@@ -258,7 +262,7 @@ class _Stroke:
             self.par = ca.DM([self.lam, T] + _values(self.p))
         self.par[1] = T
         try:
-            r = (self.I_end if end_only else self.I)(x0=w0[:4] / sc, p=self.par)
+            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=self.par)
         except RuntimeError as exc:
             reason = cvodes.flag(exc)
             if reason == "CV_TOO_MUCH_WORK":      # say which limit, so that it can be raised
@@ -266,8 +270,6 @@ class _Stroke:
                            "within one chunk of the stroke)")
             raise IntegrationError(self.lam, reason) from None
         w = np.array(r["xf"]) * sc[:, None]
-        if self.ny > 4:                 # the quadrature, accumulated from w0's
-            w = np.vstack((w, w0[4] + np.array(r["qf"])))
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
         return (T if end_only else T * self.frac), w
