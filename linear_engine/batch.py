@@ -193,9 +193,12 @@ class _Batch:
         """One stacked CVODES call for the requests of the points ``idx``."""
         sts = [self.plans[i].st for i in idx]
         scales = [st.scale(current[i][1]) for st, i in zip(sts, idx)]
-        x0s = [current[i][0] / sc for i, sc in zip(idx, scales)]
-        pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
         copies = _copies(len(idx))
+        # the states integrated: dE_v/dlam (row 4) is one stroke's fifth state,
+        # stacked strokes' quadrature (stroke.Q_SCALE)
+        ni = sts[0].ny if copies == 1 else 4
+        x0s = [current[i][0][:ni] / sc[:ni] for i, sc in zip(idx, scales)]
+        pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
         I_grid, I_end, frac = _integrator(self.opts, load, copies)
         try:
@@ -206,8 +209,11 @@ class _Batch:
                 self._alone(i)
             return
         n = len(idx)
-        ny = sts[0].ny
-        ws = np.array(r["xf"])[:ny * n].reshape(n, ny, -1) * np.array(scales)[:, :, None]
+        ws = np.array(r["xf"])[:ni * n].reshape(n, ni, -1) * np.array(scales)[:, :ni, None]
+        if sts[0].ny > ni:              # the quadrature, accumulated from each w0's
+            q = np.array(r["qf"])[:n].reshape(n, 1, -1)
+            ws = np.concatenate((ws, q + np.array([current[i][0][4] for i in idx])[:, None, None]),
+                                axis=1)
         finite = np.isfinite(ws).all(axis=(1, 2))
         for j, (i, st) in enumerate(zip(idx, sts)):
             w0, T, _ = current[i]

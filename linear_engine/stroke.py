@@ -143,9 +143,10 @@ class SimResult:
 # int 2 (c_e + c_f) v Sv dt, J (scaled by Q_SCALE); everything else the turn
 # needs follows from the energy balance in closed form (see _balance).
 
-def _ode(opts: SimOptions, load: bool):
-    """``(y, par, dy/dtau)`` of one scaled stroke, ``par = [lam, T, EngineParams
-    values]``; with a load and sensitivities ``y[4]`` is ``Q_SCALE dE_v/dlam``, J."""
+def _ode(opts: SimOptions, load: bool, fifth: bool = True):
+    """``(y, par, dy/dtau, quad)`` of one scaled stroke, ``par = [lam, T, EngineParams
+    values]``. With a load and sensitivities ``dE_v/dlam`` (J) is ``y[4] / Q_SCALE``
+    (``fifth``) or the quadrature of ``quad``; else ``quad`` is None."""
     P, pvec = model.symbolic_params()
     lam, T = ca.SX.sym("lam"), ca.SX.sym("T")
     z, s = ca.SX.sym("z", 2), ca.SX.sym("s", 2)                # physical state, sensitivity
@@ -158,19 +159,24 @@ def _ode(opts: SimOptions, load: bool):
     scale = ca.vertcat(T / P.x_m, T ** 2 / P.x_m)              # d(scaled)/dtau per d/dt
     dyn = ca.substitute(ca.vertcat(scale * f, scale * ds), ca.vertcat(z, s),
                         ca.vertcat(unscale * y[:2], unscale * y[2:4]))
+    quad = None
     if load and opts.sensitivities:
         # the velocity-proportional forces (load, viscous friction) alike
         v, sv = P.x_m * y[1] / T, P.x_m * y[3] / T
-        q = ca.SX.sym("q")
-        y, dyn = ca.vertcat(y, q), ca.vertcat(dyn, Q_SCALE * T * 2 * (P.c_e + P.c_f) * v * sv)
-    return y, ca.vertcat(lam, T, pvec), dyn
+        quad = T * 2 * (P.c_e + P.c_f) * v * sv
+        if fifth:
+            y, dyn, quad = ca.vertcat(y, ca.SX.sym("q")), ca.vertcat(dyn, Q_SCALE * quad), None
+    return y, ca.vertcat(lam, T, pvec), dyn, quad
 
 
-#: dE_v/dlam is a fifth state scaled by Q_SCALE, so that its error weight is
-#: nil and CVODES chooses the steps by the four others alone (floating point
-#: keeps its relative precision at any scale). A CVODES quadrature did the
-#: same at 1.5x the cost of the grid pass (0.77 against 1.17 ms with a load);
-#: an unscaled fifth state moved x_max by ~1e-13 m through its error weight.
+#: One stroke carries dE_v/dlam as a fifth state scaled by Q_SCALE, so that its
+#: error weight is nil and CVODES chooses the steps by the four others alone
+#: (floating point keeps its relative precision at any scale): a CVODES
+#: quadrature did the same at 1.5x the cost of the grid pass (1.17 against
+#: 0.77 ms with a load), and an unscaled fifth state moved x_max by ~1e-13 m
+#: through its error weight. Stacked strokes (simulate_many) keep the
+#: quadrature: its cost is shared by the copies, a fifth state's is not
+#: (0.27 against 0.20 of the time of their single strokes).
 Q_SCALE = 1e-30
 
 
@@ -188,14 +194,20 @@ def _rows(opts: SimOptions, load: bool) -> int:
 def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     """The grid and end-point integrators of one stroke, or of ``copies`` stacked
     strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
-    y, par, dyn = _ode(opts, load)
+    y, par, dyn, quad = _ode(opts, load, fifth=copies == 1)
     ny = y.numel()
     if copies > 1:
-        one = ca.Function("stroke_rhs", [y, par], [dyn])
+        outs = [dyn] if quad is None else [dyn, quad]
+        one = ca.Function("stroke_rhs", [y, par], outs)
         npar = par.numel()
         y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
-        dyn = ca.vec(one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies)))
+        mapped = one.map(copies)(ca.reshape(y, ny, copies), ca.reshape(par, npar, copies))
+        mapped = mapped if isinstance(mapped, (list, tuple)) else [mapped]
+        dyn = ca.vec(mapped[0])
+        quad = None if quad is None else ca.vec(mapped[1])
     dae = {"x": y, "p": par, "ode": dyn}
+    if quad is not None:
+        dae["quad"] = quad
     grid = _grid(opts.n_grid)
     f = _norm_factor(ny)
     cv = cvodes.options(dataclasses.replace(opts, rtol=opts.rtol * f, atol=opts.atol * f))
