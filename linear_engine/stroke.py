@@ -18,7 +18,7 @@ No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
 load's energy ``energy_out``, and, differentiated in ``lam``, ``dx_max/dlam``
 from the closed-form kickback work and ``dE_v/dlam = int 2 (c_e + c_f) v Sv
-dt`` (a fifth state, integrated only when ``c_e + c_f > 0``; ``E_v`` the
+dt`` (integrated only when ``c_e + c_f > 0``, see ``Q_SCALE``; ``E_v`` the
 work of the velocity-proportional forces, of which the load's share
 ``c_e / (c_e + c_f)`` is ``energy_out``).
 
@@ -184,6 +184,7 @@ def _norm_factor(ny: int) -> float:
     """The factor on rtol and atol that keeps CVODES's error test (a weighted RMS over
     all ``ny`` states) that of the four physical ones, with the fifth's error nil."""
     return math.sqrt(4 / ny) if ny > 4 else 1.0
+
 
 def _rows(opts: SimOptions, load: bool) -> int:
     """Rows of a stroke's physical state: ``x, v, Sx, Sv`` (and ``dE_v/dlam``)."""

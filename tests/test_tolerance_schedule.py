@@ -123,6 +123,28 @@ def test_tol_the_integrator_cannot_resolve_is_an_honest_failure(rtol):
     assert r.converged and abs(reference.x_max(EQ3, r.lam) - EQ3.x_s) <= r.tol
 
 
+#: Fuzz set 944 (seed 20261215): a 0.23 m cylinder, the start 3% of x_m off the
+#: left head. The confirmation level's error estimate was 2.5e-12 m > tol.
+LONG = EQ3.replace(b_l=0.006446618880187088, p_l=9372808.498109076, p_r=42232.98537981388,
+                   q_in=171.5455868150636, x_s=0.07820614162204886, n=1.3457030002481578,
+                   x_m=0.23591997487695943, m_s=0.3757501790868643, x0=-0.22928434599626463,
+                   p_l_at=0.04317103797116067, p_r_at=-0.12540199290458226,
+                   f_f=2954.645047012469, lam_min=10.11057662909578, lam_max=35.1978722875652)
+
+
+@pytest.mark.parametrize("method", ["newton", "heuristic", "ipopt", "shooting", "collocation"])
+def test_a_long_stroke_escalates_to_the_finest_level(method):
+    # Every method failed here (tolerance_not_resolvable, solver_failure or
+    # discretization_error), although the integrator resolves the stroke 10x
+    # finer: now the finest level decides, and the closed form agrees.
+    r = le.solve(LONG, method, lam0=14.93081205116254)
+    assert r.converged and r.cause is Cause.CONVERGED, r.message
+    assert abs(reference.x_max(LONG, r.lam) - LONG.x_s) <= 1e-12 + 1e-13
+    if method == "newton":
+        assert r.info["decisive_rtol"] == pytest.approx(le.SimOptions().rtol / 100)
+        assert r.info["strokes_per_level"][-1] >= 1
+
+
 def test_a_close_answer_is_polished_not_failed():
     # IPOPT stopped 6.9e-13 m from x_s (tol 1e-12 m), where the error estimate of
     # the decisive level (6.8e-13 m) made |r| + err > tol: that was reported as

@@ -69,10 +69,10 @@ class RootProblem:
     def escalate(self) -> bool:
         """Make the finest level decisive, if it is not already; whether it changed.
 
-        For an iterate whose residual is within tol but whose decisive level's
-        error estimate is not: that is the integrator's limit at that level,
-        not the method's (``TRUSTED_BELOW`` is conservative; an x_m of tens of
-        cm with a start near the left head put rtol 1e-13 there at tol 1e-12 m).
+        For a decisive level whose own error estimate reached tol: that is the
+        integrator's limit at that level, not the method's (``TRUSTED_BELOW``
+        is conservative; an x_m of tens of cm with a start near the left head
+        put the error at rtol 1e-13 at tol 1e-12 m).
         """
         if self.escalated or self.decisive is self.levels[-1]:
             return False
