@@ -194,13 +194,13 @@ class _Batch:
         sts = [self.plans[i].st for i in idx]
         scales = [st.scale(current[i][1]) for st, i in zip(sts, idx)]
         copies = _copies(len(idx))
-        # the states integrated: dE_v/dlam (row 4) is one stroke's fifth state,
-        # stacked strokes' quadrature (stroke.Q_SCALE)
-        ni = sts[0].ny if copies == 1 else 4
+        I_grid, I_end, frac = _integrator(self.opts, load, copies)
+        # the states integrated per copy: dE_v/dlam (row 4) is one stroke's fifth
+        # state, stacked strokes' quadrature (stroke.Q_SCALE)
+        ni = I_grid.size1_in("x0") // copies
         x0s = [current[i][0][:ni] / sc[:ni] for i, sc in zip(idx, scales)]
         pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
-        I_grid, I_end, frac = _integrator(self.opts, load, copies)
         try:
             r = (I_end if end_only else I_grid)(x0=np.concatenate([x0s[j] for j in order]),
                                                p=np.concatenate([pars[j] for j in order]))

@@ -196,8 +196,7 @@ def _finish(method: str, prob: RootProblem, out: Outcome, t0: float) -> SolveRes
                         f"|x_max - x_s| = {abs(x_max - p.x_s):.2g} m at lam = {lam!r} but "
                         f"simulate's own error there is ~{err:.2g} m (from the change of x_max "
                         f"when its tolerances tighten {100 if prob.escalated else 10}x): together "
-                        f"more than tol = "
-                        f"{prob.tol:g} m; loosen tol (or tighten sim_options)")
+                        f"more than tol = {prob.tol:g} m; loosen tol (or tighten sim_options)")
             except IntegrationError as exc:
                 if failure is None:
                     cause, failure = _cause_of(exc), f"re-check failed: {exc}"

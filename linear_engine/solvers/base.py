@@ -193,12 +193,16 @@ class Schedule:
 
     def __init__(self, prob: RootProblem):
         self.prob = prob
-        self.decisive = prob.decisive
         self.err: float | None = None          # the decisive level's error estimate, m
         self._coarse: SimResult | None = None   # the last stroke below the decisive level
         self._coarse_ev: XmaxEvaluator | None = None
         self.n_again = 0                        # strokes repeated at the decisive level
         self._last: SimResult | None = None     # the last decisive stroke
+
+    @property
+    def decisive(self) -> XmaxEvaluator:
+        """The level whose strokes may end the iteration (:attr:`RootProblem.decisive`)."""
+        return self.prob.decisive
 
     def level(self, predicted: float) -> XmaxEvaluator:
         """The level for a stroke whose residual is predicted to be ``predicted`` m."""
@@ -261,9 +265,9 @@ class Schedule:
         decisive stroke, and the method goes on: None."""
         if self.err is None or self.err < self.prob.tol:
             return None
+        coarser = self.decisive
         if self.prob.escalate():
-            self._coarse, self._coarse_ev = self._last, self.decisive
-            self.decisive, self.err = self.prob.decisive, None
+            self._coarse, self._coarse_ev, self.err = self._last, coarser, None
             return None
         o = self.decisive.options
         return (f"simulate's own error in x_max at rtol {o.rtol:g} is ~{self.err:.2g} m "
