@@ -197,21 +197,22 @@ class _Batch:
         I_grid, I_end, frac = _integrator(self.opts, load, copies)
         # the states integrated per copy: dE_v/dlam (row 4) is one stroke's fifth
         # state, stacked strokes' quadrature (stroke.Q_SCALE)
-        ni = I_grid.size1_in("x0") // copies
+        ni = I_grid.integrator.size1_in("x0") // copies
         x0s = [current[i][0][:ni] / sc[:ni] for i, sc in zip(idx, scales)]
         pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
         try:
-            r = (I_end if end_only else I_grid)(x0=np.concatenate([x0s[j] for j in order]),
-                                               p=np.concatenate([pars[j] for j in order]))
+            r = (I_end if end_only else I_grid)(np.concatenate([x0s[j] for j in order]),
+                                               np.concatenate([pars[j] for j in order]))
         except RuntimeError:
             for i in idx:                   # which point failed is not known: each alone
                 self._alone(i)
             return
         n = len(idx)
-        ws = np.array(r["xf"])[:ni * n].reshape(n, ni, -1) * np.array(scales)[:, :ni, None]
+        xf, qf = r if I_grid.quad else (r, None)
+        ws = xf[:ni * n].reshape(n, ni, -1) * np.array(scales)[:, :ni, None]
         if sts[0].ny > ni:              # the quadrature, accumulated from each w0's
-            q = np.array(r["qf"])[:n].reshape(n, 1, -1)
+            q = qf[:n].reshape(n, 1, -1)
             ws = np.concatenate((ws, q + np.array([current[i][0][4] for i in idx])[:, None, None]),
                                 axis=1)
         finite = np.isfinite(ws).all(axis=(1, 2))

@@ -2,8 +2,11 @@
 from __future__ import annotations
 
 import re
+import threading
 
-__all__ = ["options", "flag"]
+import numpy as np
+
+__all__ = ["options", "flag", "Evaluator"]
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
 
@@ -30,3 +33,42 @@ def flag(exc: Exception) -> str:
     """CVODES's return flag (``CV_TOO_MUCH_WORK``, ...) in a CasADi error, else its last line."""
     m = _CV_FLAG.search(str(exc))
     return m.group(0) if m else str(exc).splitlines()[-1]
+
+
+class Evaluator:
+    """An integrator called through CasADi's buffer interface: NumPy arrays in and out.
+
+    ``Evaluator(I)(x0, p)`` returns ``xf`` (and ``qf`` with ``quad=True``) as
+    arrays of shape ``(rows, outputs)``, as ``I(x0=x0, p=p)`` would give them
+    after conversion, without the conversions to and from ``DM``, which cost
+    about three times the integrator's own fixed cost per call (benchmarks/speed.py
+    times a stroke). The buffers are per thread; a CVODES failure raises the
+    ``RuntimeError`` of a plain call.
+    """
+
+    def __init__(self, integrator, quad: bool = False):
+        self.integrator, self.quad = integrator, quad
+        self._local = threading.local()
+
+    def _buffers(self):
+        I = self.integrator
+        buf, run = I.buffer()
+        x0, p = np.zeros(I.nnz_in("x0")), np.zeros(I.nnz_in("p"))
+        buf.set_arg(I.index_in("x0"), memoryview(x0))
+        buf.set_arg(I.index_in("p"), memoryview(p))
+        outs = []
+        for name in ("xf", "qf") if self.quad else ("xf",):
+            sp = I.sparsity_out(name)
+            out = np.zeros((sp.size2(), sp.size1()))     # column-major: one row per output
+            buf.set_res(I.index_out(name), memoryview(out))
+            outs.append(out)
+        self._local.b = b = (buf, run, x0, p, outs)
+        return b
+
+    def __call__(self, x0, p):
+        b = getattr(self._local, "b", None) or self._buffers()
+        _, run, a_x0, a_p, outs = b
+        a_x0[:] = np.ravel(x0)
+        a_p[:] = np.ravel(p)
+        run()
+        return [o.T.copy() for o in outs] if self.quad else outs[0].T.copy()

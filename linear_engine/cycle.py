@@ -20,12 +20,11 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
-import re
 
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import cvodes, model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
@@ -41,8 +40,6 @@ FREE_KEYS = ("c_e", "q_in", "p_l", "m_s", "b_l", "f_f", "c_f")
 
 #: Sensitivity directions: ``lam``, the free key, the left turning point.
 DIRECTIONS = ("lam", "free", "x_l")
-
-_CV_FLAG = re.compile(r"CV_[A-Z_]+")
 
 
 class CycleFailure(RuntimeError):
@@ -160,8 +157,9 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
     full = ca.Function("rhs", [ca.vertcat(z, ca.vec(S)), pphys],
                        [ca.vertcat(f, ca.vec(dS))])
     name = f"cycle_{phase}_{free}_s{''.join(d[0] for d in dirs)}"
-    return (ca.integrator(name, "cvodes", dae, 0.0, grid, cv),
-            ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv), grid, full)
+    return (cvodes.Evaluator(ca.integrator(name, "cvodes", dae, 0.0, grid, cv), quad=True),
+            cvodes.Evaluator(ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv),
+                             quad=True), grid, full)
 
 
 def _peak(t, v, a) -> float:
@@ -200,18 +198,16 @@ class _Phase:
         sc = np.tile([xm, xm / T], len(w0) // 2)
         c.calls += 1
         try:
-            r = (self.I_end if end_only else self.I)(
-                x0=w0 / sc, p=[c.lam, T, c.x_l] + c.nom + c.pv)
+            xf, qf = (self.I_end if end_only else self.I)(
+                w0 / sc, [c.lam, T, c.x_l] + c.nom + c.pv)
         except RuntimeError as exc:
-            m = _CV_FLAG.search(str(exc))
-            raise CycleFailure(Cause.INTEGRATOR_FAILURE,
-                               f"CVODES failed on the {self.phase} stroke "
-                               f"({m.group(0) if m else str(exc).splitlines()[-1]})") from None
-        w = np.array(r["xf"]) * sc[:, None]
+            raise CycleFailure(Cause.INTEGRATOR_FAILURE, f"CVODES failed on the {self.phase} "
+                               f"stroke ({cvodes.flag(exc)})") from None
+        w = xf * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
                                f"non-finite state on the {self.phase} stroke")
-        return (T if end_only else T * self.frac), w, np.array(r["qf"])[0]
+        return (T if end_only else T * self.frac), w, qf[0]
 
     def _head_check(self, x):
         c = self.c

@@ -28,7 +28,7 @@ import functools
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import cvodes, model
 from .limits import IntegrationError
 from .params import EngineParams, check_positive
 from .stroke import SimOptions, SimResult, simulate
@@ -73,7 +73,7 @@ def _integrator(rtol: float, atol: float, max_num_steps: int):
     cv = {"abstol": atol, "reltol": rtol, "max_num_steps": max_num_steps,
           "linear_multistep_method": "adams", "nonlinear_solver_iteration": "functional",
           "max_order": 8, "disable_internal_warnings": True, "show_eval_warnings": False}
-    return ca.integrator("stroke_second_order", "cvodes", dae, 0.0, 1.0, cv)
+    return cvodes.Evaluator(ca.integrator("stroke_second_order", "cvodes", dae, 0.0, 1.0, cv))
 
 
 def curvature(p: EngineParams, lam: float, *, options: SimOptions | None = None,
@@ -110,7 +110,7 @@ def curvature(p: EngineParams, lam: float, *, options: SimOptions | None = None,
     pv = list(p.resolved().values())
     y0 = np.array([p.x0 / p.x_m, 0, 0, 0, 0, 0])
     try:
-        y = np.array(I(x0=y0, p=[lam, T] + pv)["xf"]).ravel()
+        y = I(y0, [lam, T] + pv).ravel()
     except RuntimeError as exc:
         raise IntegrationError(lam, f"second-order sensitivities: {str(exc).splitlines()[-1]}") \
             from None

@@ -28,7 +28,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from . import model
+from . import cvodes, model
 from .cycle import simulate_cycle
 from .params import EngineParams, ParameterError, kick_head
 from .stroke import SimOptions, simulate
@@ -60,7 +60,7 @@ def _force(phase: str, P, x, v, lam, xl):
 
 
 @functools.lru_cache(maxsize=256)
-def _integrator(phase: str, cols: tuple, opts: SimOptions) -> ca.Function:
+def _integrator(phase: str, cols: tuple, opts: SimOptions) -> cvodes.Evaluator:
     """One stroke with its forward sensitivity equations in the input columns ``cols``
     (``_T`` excluded: the end state's derivative in the horizon is the ODE itself).
 
@@ -97,9 +97,8 @@ def _integrator(phase: str, cols: tuple, opts: SimOptions) -> ca.Function:
           "quad_err_con": True}
     if opts.method == "adams":
         cv["max_order"] = 8         # as stroke.py: steadier near a head
-    I = ca.integrator(f"sens_{phase}_{n}", "cvodes",
-                      {"x": y, "p": ca.vertcat(u, nom), "ode": dyn, "quad": quad}, 0.0, [1.0], cv)
-    return I
+    return cvodes.Evaluator(ca.integrator(f"sens_{phase}_{n}", "cvodes", {
+        "x": y, "p": ca.vertcat(u, nom), "ode": dyn, "quad": quad}, 0.0, [1.0], cv), quad=True)
 
 
 def _nominal(u: np.ndarray, cols: tuple, x_m: float) -> list:
@@ -124,8 +123,7 @@ def _eval(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
             y0[2 + 2 * j] = nom[j] / xm         # dx(0)/dx0 = 1, in units of nom
         elif c == _V0:
             y0[3 + 2 * j] = nom[j] * T / xm
-    r = _integrator(phase, sens, opts)(x0=y0, p=np.concatenate([u, nom]))
-    yf, qf = np.array(r["xf"]).ravel(), np.array(r["qf"]).ravel()
+    yf, qf = (a.ravel() for a in _integrator(phase, sens, opts)(y0, np.concatenate([u, nom])))
     phys = yf * np.tile([xm, xm / T], 1 + len(sens))
     x, v = phys[0], phys[1]
     out = np.array([x, v, qf[0]])

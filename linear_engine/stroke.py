@@ -214,8 +214,10 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     cv = cvodes.options(dataclasses.replace(opts, rtol=opts.rtol * f, atol=opts.atol * f))
     # One integrator with the output grid (bracketing, trajectory), one with
     # the end point only (the short Newton steps: half the call's overhead).
-    return (ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv),
-            ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), grid)
+    quad = "quad" in dae
+    return (cvodes.Evaluator(ca.integrator("stroke", "cvodes", dae, 0.0, grid, cv), quad),
+            cvodes.Evaluator(ca.integrator("stroke_end", "cvodes", dae, 0.0, [1.0], cv), quad),
+            grid)
 
 
 #: The first chunk ends at ``_LEAD`` times the expected turning time, so that
@@ -249,7 +251,7 @@ class _Stroke:
         self.load = p.c_e + p.c_f > 0        # velocity-proportional forces
         self.I, self.I_end, self.frac = _integrator(opts, self.load)
         self.ny = _rows(opts, self.load)
-        self.par = None             # the parameter vector as one DM (run sets its T)
+        self.par = np.array([lam, 0.0] + _values(p))     # run sets its T
         self.calls = 0
         self.w0 = self.start = np.zeros(self.ny)
         self.start[0] = p.x0
@@ -271,18 +273,15 @@ class _Stroke:
         sc = self.scale(T)
         self.calls += 1
         self.w0 = w0                # the last state integrated from (for failure reports)
-        if self.par is None:
-            self.par = ca.DM([self.lam, T] + _values(self.p))
         self.par[1] = T
         try:
-            r = (self.I_end if end_only else self.I)(x0=w0 / sc, p=self.par)
+            w = (self.I_end if end_only else self.I)(w0 / sc, self.par) * sc[:, None]
         except RuntimeError as exc:
             reason = cvodes.flag(exc)
             if reason == "CV_TOO_MUCH_WORK":      # say which limit, so that it can be raised
                 reason += (f" (CVODES used its max_num_steps = {self.opts.max_num_steps} steps "
                            "within one chunk of the stroke)")
             raise IntegrationError(self.lam, reason) from None
-        w = np.array(r["xf"]) * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
         return (T if end_only else T * self.frac), w

@@ -33,7 +33,7 @@ _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no
 def _segment(prob: CycleProblem, phase: str, x0, lam, T, x_l, pv):
     """Scaled end state ``(x/x_m, v T/x_m)`` of one stroke from rest at ``x0`` over ``T``."""
     p = prob.p
-    I_end = _integrators(phase, prob.free or "c_e", (), prob.options)[1]
+    I_end = _integrators(phase, prob.free or "c_e", (), prob.options)[1].integrator
     y = I_end(x0=ca.vertcat(x0 / p.x_m, 0), p=ca.vertcat(lam, T, x_l, *_NOM, pv))["xf"]
     return y[0], y[1]
 

@@ -89,7 +89,7 @@ def scaled_ode(P, y, lam, T):
 
 
 @functools.lru_cache(maxsize=8)
-def _integrator(opts: SimOptions) -> ca.Function:
+def _integrator(opts: SimOptions) -> cvodes.Evaluator:
     """Stroke over tau in [0, 1] with sensitivities to (lam, T); p = [lam, T, *params].
 
     State ``[y0, y1, vec(S)]``, ``y = (x/x_m, v T/x_m)``, ``S = dy/d(lam, T)``
@@ -107,7 +107,7 @@ def _integrator(opts: SimOptions) -> ca.Function:
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     # A wild iterate may fail to integrate: that is reported in the result
     # (the residual is nan), not printed.
-    return ca.integrator("shoot", "cvodes", dae, 0.0, grid, cvodes.options(opts))
+    return cvodes.Evaluator(ca.integrator("shoot", "cvodes", dae, 0.0, grid, cvodes.options(opts)))
 
 
 class _Shooter:
@@ -133,7 +133,7 @@ class _Shooter:
         p, xm = self.p, self.p.x_m
         self.n_int += 1
         try:
-            w = np.array(self.I(x0=[p.x0 / xm, 0.0, 0, 0, 0, 0], p=[lam, T] + self.pv)["xf"])
+            w = self.I([p.x0 / xm, 0.0, 0, 0, 0, 0], [lam, T] + self.pv)
         except RuntimeError as exc:
             self.errors.append(f"integration failed at lam = {lam:.6g}, T = {T:.6g} s: "
                                f"{cvodes.flag(exc)}")
