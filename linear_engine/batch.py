@@ -125,16 +125,14 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
     opts = options or SimOptions()
     # The estimate simulate makes without a guess, for all points in one pass.
     need = [i for i in range(n) if guesses[i] is None]
-    if need:
-        est = _t_estimates(_stacked([ps[i] for i in need]),
-                           np.array([lams[i] for i in need])[:, None])
-        for i, t in zip(need, est):
-            guesses[i] = float(t) if math.isfinite(t) and t > 0 else None
+    estimates = dict(zip(need, _t_estimates(_stacked([ps[i] for i in need]),
+                                            np.array([lams[i] for i in need])[:, None])
+                         if need else ()))
     out: list = [None] * n
     plans = {}
     for i in range(n):
         try:
-            plan = _plan(ps[i], lams[i], opts, guesses[i])
+            plan = _plan(ps[i], lams[i], opts, guesses[i], estimates.get(i))
         except (ParameterError, IntegrationError) as exc:
             out[i] = exc
             continue

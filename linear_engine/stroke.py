@@ -11,8 +11,8 @@ integrate on a grid until ``v`` changes sign from + to -, then Newton on the
 time ``d`` after the last output where ``v > 0`` (``dv/dt = F/m_s`` is known
 from the state, so each step is one short integration; from the chunk's end
 when the turn lies just past it), and a final Taylor correction that needs
-no integration. The first chunk ends 15% past the expected turning time (a
-nearby ``lam``'s, or an estimate).
+no integration. The first chunk ends just past the expected turning time (a
+nearby ``lam``'s, or an estimate): see ``_LEAD``.
 
 No quadratures: the work of every position force is closed form in ``x``,
 so the energy balance at the turn, ``W(x_max; lam) = E_load``, gives the
@@ -220,16 +220,21 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
             grid)
 
 
-#: The first chunk ends at ``_LEAD`` times the expected turning time, so that
-#: the turn lies in its uniform grid and Newton integrates the stiff bounce
-#: afresh from the grid point before it. Ending nearer the turn (1.03, 1.08,
-#: with dense outputs there and the turn from their quintic interpolant: one
-#: integration a stroke) put x_max farther from the closed form (over 196
-#: strokes of five cases, largest error 1.2e-13 and 1.4e-13 m against 8.5e-14
-#: m; near paper-bdc's root 4.2e-14 and 4.8e-14 m rms against 2.5e-14 m),
-#: and the tolerance schedule's error estimate (a coarser level against the
-#: decisive one) no longer matched the decisive level's true error.
-_LEAD = 1.15
+#: The first chunk ends at ``_LEAD`` times the expected turning time (a nearby
+#: lam's, or the estimate), so that the turn lies in its last grid steps and
+#: Newton integrates the stiff bounce afresh from the grid point before it.
+#: Past the turn the bounce is the stroke's most expensive stretch: 1.03
+#: instead of 1.15 took 9-18% off a Newton solve on the benchmark cases, with
+#: x_max as accurate (over 432 strokes of the fuzz sets at lam*, largest error
+#: 8.1e-12 x_m against 7.5e-12, 99th percentile 5.1e-12 against 5.2e-12).
+#: (Ending nearer the turn, 1.03 or 1.08 with dense outputs there and the
+#: turn from their quintic interpolant, one integration a stroke, was less
+#: accurate: largest error over 196 strokes 1.2e-13 and 1.4e-13 m against
+#: 8.5e-14 m.) The estimate without a guess ignores the load, which delays the
+#: turn (over the loaded fuzz sets the estimate was 0.66-1.09 of the turning
+#: time, 1st to 99th percentile; without a load 0.991-1.025): a loaded
+#: stroke's first chunk from the estimate ends at ``_LEAD_LOAD`` times it.
+_LEAD, _LEAD_LOAD = 1.03, 1.15
 
 
 def _grid(n_grid: int) -> np.ndarray:
@@ -457,8 +462,10 @@ class _Plan:
         return exc
 
 
-def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
+def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None,
+          estimate: float | None = None):
     """The checks before integrating: the flat branch's SimResult, or a :class:`_Plan`.
+    ``estimate``: :func:`_t_estimate`, if computed already (without ``t_guess``).
 
     Raises what :func:`simulate` raises before it integrates.
     """
@@ -477,7 +484,8 @@ def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None):
         raise head_error(p, lam)
     rest = None if _underdamped(p, lam) else rest_point(p, lam)
     st = _Stroke(p, lam, opts)
-    return _Plan(st, _stroke(st, t_guess, f0, x_head, rest), free_passes, rest, x_head)
+    return _Plan(st, _stroke(st, t_guess, f0, x_head, rest, estimate), free_passes, rest,
+                 x_head)
 
 
 def _underdamped(p: EngineParams, lam: float) -> bool:
@@ -495,7 +503,8 @@ def _underdamped(p: EngineParams, lam: float) -> bool:
     return p.c_e + p.c_f < NEAR_CRITICAL * 2.0 * math.sqrt(k_low * p.m_s)
 
 
-def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest) -> SimResult:
+def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest,
+            estimate: float | None = None) -> SimResult:
     """The stroke of :func:`simulate` once the piston is known to move (``f0 > 0``).
 
     ``rest`` is :func:`rest_point`: when overdamped there, a chunk that
@@ -511,8 +520,11 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
     # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
     # estimate (only computed then).
-    estimate = None if t_guess and t_guess > 0 else _t_estimate(p, lam)
-    T0 = _LEAD * (t_guess if estimate is None else estimate)
+    if t_guess and t_guess > 0:
+        estimate, T0 = None, _LEAD * t_guess
+    else:
+        estimate = _t_estimate(p, lam) if estimate is None else estimate
+        T0 = (_LEAD_LOAD if st.load else _LEAD) * estimate
     if not math.isfinite(T0) or T0 <= 0:
         # A free flight, or for a stroke too short for the estimate's grid
         # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small

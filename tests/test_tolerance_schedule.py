@@ -13,7 +13,8 @@ import linear_engine as le
 from linear_engine import cli, reference
 from linear_engine.results import Cause
 from linear_engine.solvers import DEFAULT_TOL
-from linear_engine.solvers.base import RootProblem, Schedule
+from linear_engine.solvers import ipopt as ipopt_solver
+from linear_engine.solvers.base import Outcome, RootProblem, Schedule
 from linear_engine.xmax import XmaxEvaluator
 from presets import EQ3, BDC
 
@@ -145,10 +146,12 @@ def test_a_long_stroke_escalates_to_the_finest_level(method):
         assert r.info["strokes_per_level"][-1] >= 1
 
 
-def test_a_close_answer_is_polished_not_failed():
+def test_a_close_answer_is_polished_not_failed(monkeypatch):
     # IPOPT stopped 6.9e-13 m from x_s (tol 1e-12 m), where the error estimate of
     # the decisive level (6.8e-13 m) made |r| + err > tol: that was reported as
     # "tolerance not resolvable" although newton and scipy converge there.
+    # (Where IPOPT stops depends on the integrator's rounding; the polish itself
+    # is tested below on an answer placed 5 tol off.)
     p = EQ3.replace(b_l=0.01668620631441726, p_l=896216.1199372518, p_r=15678.350324474923,
                     q_in=0.001423083302145578, x_s=0.11871760288448609, n=1.4210103968115484,
                     x_m=0.4125624743203756, m_s=0.4258569227145891, x0=-0.3344809224339387,
@@ -157,6 +160,11 @@ def test_a_close_answer_is_polished_not_failed():
     r = le.solve(p, "ipopt", lam0=218.97142669396897)
     base = le.solve(p, "scipy", lam0=218.97142669396897)
     assert r.converged and r.cause is Cause.CONVERGED and base.converged
-    assert r.info["n_polish"] >= 1 and len(r.history) >= r.iterations
     slope = abs(le.simulate(p, r.lam).dx_max_dlam)
+    assert abs(r.lam - base.lam) <= 2 * DEFAULT_TOL / slope
+    close = base.lam + 5 * DEFAULT_TOL / slope
+    monkeypatch.setattr(ipopt_solver, "run", lambda prob, opts: Outcome(close, 3))
+    r = le.solve(p, "ipopt", lam0=218.97142669396897)
+    assert r.converged and r.cause is Cause.CONVERGED, r.message
+    assert r.info["n_polish"] >= 1 and len(r.history) >= 1
     assert abs(r.lam - base.lam) <= 2 * DEFAULT_TOL / slope
