@@ -224,17 +224,16 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 #: lam's, or the estimate), so that the turn lies in its last grid steps and
 #: Newton integrates the stiff bounce afresh from the grid point before it.
 #: Past the turn the bounce is the stroke's most expensive stretch: 1.03
-#: instead of 1.15 took 9-18% off a Newton solve on the benchmark cases, with
-#: x_max as accurate (over 432 strokes of the fuzz sets at lam*, largest error
-#: 8.1e-12 x_m against 7.5e-12, 99th percentile 5.1e-12 against 5.2e-12).
+#: instead of 1.15 took 9-18% off a Newton solve on the benchmark cases. Over
+#: 493 strokes of the fuzz sets at lam* the error in x_max against the closed
+#: form (or a stroke at 100x tighter tolerances) was the same on the median
+#: stroke (ratio 1.00), its rms 1.24e-12 x_m against 1.07e-12, its largest
+#: 8.4e-12 x_m against 6.4e-12 (long strokes from near the left head).
 #: (Ending nearer the turn, 1.03 or 1.08 with dense outputs there and the
 #: turn from their quintic interpolant, one integration a stroke, was less
 #: accurate: largest error over 196 strokes 1.2e-13 and 1.4e-13 m against
-#: 8.5e-14 m.) The estimate without a guess ignores the load, which delays the
-#: turn (over the loaded fuzz sets the estimate was 0.66-1.09 of the turning
-#: time, 1st to 99th percentile; without a load 0.991-1.025): a loaded
-#: stroke's first chunk from the estimate ends at ``_LEAD_LOAD`` times it.
-_LEAD, _LEAD_LOAD = 1.03, 1.15
+#: 8.5e-14 m.)
+_LEAD = 1.03
 
 
 def _grid(n_grid: int) -> np.ndarray:
@@ -322,21 +321,32 @@ def _stacked(ps: list) -> types.SimpleNamespace:
 
 
 def _t_estimates(p, lam) -> np.ndarray:
-    """Rough stroke times, s (load ignored; nan where the estimate finds no turn).
+    """Rough stroke times, s (nan where the estimate finds no turn).
 
     ``p`` is one EngineParams (``lam`` a number) or :func:`_stacked` parameter
     sets (``lam`` an ``(N, 1)`` array): one NumPy pass for all.
 
-    The work ``W(x) = int F dx`` by the trapezoid rule on a grid dense near
-    the kickback head, its first root ``x_e``, then ``t = int dx / v`` with
-    ``v = sqrt(2 W / m_s)`` after ``x = x0 + (x_e - x0)(1 - cos th) / 2``,
-    which removes the ``1/sqrt`` ends. Measured within a few % of the stroke
-    time; the answer does not depend on it, only the cost.
+    The work ``W(x) = int F dx`` of the position forces by the trapezoid rule
+    on a grid dense near the kickback head, less the load's to first order
+    (``(c_e + c_f) int v0 dx`` along the load-free velocity ``v0 = sqrt(2 W /
+    m_s)``), its first root ``x_e``, then ``t = int dx / v`` with ``v = sqrt(2
+    W / m_s)`` after ``x = x0 + (x_e - x0)(1 - cos th) / 2``, which removes
+    the ``1/sqrt`` ends. Measured within a few % of the stroke time (the load's
+    term took the loaded fuzz sets' median from 0.990 to 1.000 of it,
+    paper-eq3 with ``c_e = 40`` from 0.941 to 1.002); the answer does not
+    depend on it, only the cost.
     """
     x = p.x0 + (kick_head(p) - p.x0) * _EST_G             # (N, 257)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
+    dx = np.diff(x, axis=1)
     w = np.zeros(x.shape)
-    np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * np.diff(x, axis=1), axis=1, out=w[:, 1:])
+    np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * dx, axis=1, out=w[:, 1:])
+    c = p.c_e + p.c_f
+    if np.any(c > 0):
+        v0 = np.sqrt(2 * np.maximum(w, 0.0) / p.m_s)
+        d = np.zeros(x.shape)
+        np.cumsum(0.5 * (v0[:, 1:] + v0[:, :-1]) * dx, axis=1, out=d[:, 1:])
+        w -= c * d
     rows = np.arange(x.shape[0])[:, None]
     j = np.argmax(w[:, 1:] <= 0, axis=1)[:, None] + 1
     w0, w1, xa, xb = w[rows, j - 1], w[rows, j], x[rows, j - 1], x[rows, j]
@@ -469,7 +479,10 @@ def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None,
 
     Raises what :func:`simulate` raises before it integrates.
     """
-    check_finite_forces(p, lam)
+    if not lam <= p.lam_max:
+        # (every EngineParams passed this check at lam_max, and no force of the
+        # check shrinks as lam grows: below lam_max it holds)
+        check_finite_forces(p, lam)
     f0 = float(model.force(p, p.x0, 0.0, lam))
     if f0 <= 0:
         return SimResult(lam, p.x0, 0.0, 0.0, 0.0, False, np.zeros(1), np.array([p.x0]),
@@ -524,7 +537,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
         estimate, T0 = None, _LEAD * t_guess
     else:
         estimate = _t_estimate(p, lam) if estimate is None else estimate
-        T0 = (_LEAD_LOAD if st.load else _LEAD) * estimate
+        T0 = _LEAD * estimate
     if not math.isfinite(T0) or T0 <= 0:
         # A free flight, or for a stroke too short for the estimate's grid
         # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small

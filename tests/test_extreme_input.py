@@ -4,6 +4,7 @@ traceback, also for a seeded random set of extreme values.
 """
 from __future__ import annotations
 
+import math
 import random
 
 import pytest
@@ -87,3 +88,25 @@ def test_extreme_values_that_still_integrate_are_accepted():
     # A translator of 1e-300 kg strokes in ~1e-152 s: still a normal double.
     r = le.solve(EQ3.replace(m_s=1e-300), "newton")
     assert r.converged and abs(r.lam - le.reference.lam_star(EQ3)) <= 1e-10
+
+
+def test_sets_that_pass_at_lam_max_pass_below_it():
+    # simulate skips check_finite_forces for lam <= lam_max (every EngineParams passed
+    # it at lam_max, and none of its forces shrinks as lam grows): over extreme sets
+    # that construct, the check passes at every lam from 1e-300 to lam_max.
+    from linear_engine.params import check_finite_forces
+    rng, n = random.Random(20261215), 0
+    while n < 300:
+        items = {k: rng.choice(EXTREME) for k in rng.sample(KEYS, rng.choice([1, 2]))}
+        items["lam_max"] = rng.choice([1.0, 4.0, 1e20, 1e75, 1e149])
+        try:
+            p = EQ3.replace(**items)
+        except le.ParameterError:
+            continue
+        n += 1
+        for lam in (1e-300, 1e-20, 1.0, math.sqrt(p.lam_max), p.lam_max):
+            if lam <= p.lam_max:
+                check_finite_forces(p, lam)
+    # and the check is not vacuous: beyond lam_max it can fail
+    with pytest.raises(le.ParameterError):
+        check_finite_forces(EQ3.replace(lam_max=1e149), 1e160)
