@@ -353,11 +353,12 @@ def _t_estimates(p, lam) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         x_e = xa + (xb - xa) * w0 / (w0 - w1)
         xs = p.x0 + (x_e - p.x0) * _EST_C
-        # W at xs, linear in x between grid points: xs's grid index from the grid's formula
-        g = np.clip((xs - p.x0) / (kick_head(p) - p.x0), 0.0, _EST_G[0, -1])
-        k = np.clip((256 * (1 - np.sqrt((1 - 1e-9 - g) / (1 - 1e-9)))).astype(int), 0, 255)
-        xk, xk1, wk, wk1 = x[rows, k], x[rows, k + 1], w[rows, k], w[rows, k + 1]
-        ws = np.maximum(wk + (wk1 - wk) * (xs - xk) / (xk1 - xk), 1e-300)
+        # W at xs, linear between grid points: one np.interp for all rows on the
+        # grid's fractions, row i's shifted by 2 i (increasing throughout)
+        off = 2.0 * rows
+        g = np.clip((xs - p.x0) / (kick_head(p) - p.x0), 0.0, _EST_G[0, -1]) + off
+        ws = np.maximum(np.interp(g.ravel(), (_EST_G + off).ravel(), w.ravel()), 1e-300)
+        ws = ws.reshape(xs.shape)
         t = (x_e[:, 0] - np.ravel(p.x0) * np.ones(len(x_e))) / 2 * \
             np.sum(_EST_S / np.sqrt(2 * ws / p.m_s), axis=1) * math.pi / 32
     return np.where(w1[:, 0] <= 0, t, math.nan)
