@@ -86,6 +86,9 @@ class SimOptions:
         check_int("max_num_steps", self.max_num_steps, 1)
 
 
+_DEFAULTS = SimOptions()        # (frozen: one instance serves every call without options)
+
+
 @dataclasses.dataclass(frozen=True, eq=False)
 class SimResult:
     """One stroke from rest at ``x0`` to its first turning point.
@@ -423,7 +426,7 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         :func:`check_resolvable`).
     """
     check_positive("lam", lam)
-    plan = _plan(p, float(lam), options or SimOptions(), t_guess)
+    plan = _plan(p, float(lam), options or _DEFAULTS, t_guess)
     if isinstance(plan, SimResult):
         return plan
     st = plan.st
