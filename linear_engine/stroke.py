@@ -232,11 +232,15 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 #: form (or a stroke at 100x tighter tolerances) was the same on the median
 #: stroke (ratio 1.00), its rms 1.24e-12 x_m against 1.07e-12, its largest
 #: 8.4e-12 x_m against 6.4e-12 (long strokes from near the left head).
+#: Without sensitivities (``_LEAD_PLAIN``) CVODES controls only x and v, and
+#: the shorter chunk was less accurate (rms error over 203 fuzz strokes at
+#: rtol 1e-13 6.2e-13 x_m against 5.2e-13; newton-fd on such strokes failed
+#: two of the 44 collection cases at tol 1e-13 m that it solves with 1.15).
 #: (Ending nearer the turn, 1.03 or 1.08 with dense outputs there and the
 #: turn from their quintic interpolant, one integration a stroke, was less
 #: accurate: largest error over 196 strokes 1.2e-13 and 1.4e-13 m against
 #: 8.5e-14 m.)
-_LEAD = 1.03
+_LEAD, _LEAD_PLAIN = 1.03, 1.15
 
 
 def _grid(n_grid: int) -> np.ndarray:
@@ -537,11 +541,12 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
     # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
     # estimate (only computed then).
+    lead = _LEAD if opts.sensitivities else _LEAD_PLAIN
     if t_guess and t_guess > 0:
-        estimate, T0 = None, _LEAD * t_guess
+        estimate, T0 = None, lead * t_guess
     else:
         estimate = _t_estimate(p, lam) if estimate is None else estimate
-        T0 = _LEAD * estimate
+        T0 = lead * estimate
     if not math.isfinite(T0) or T0 <= 0:
         # A free flight, or for a stroke too short for the estimate's grid
         # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
