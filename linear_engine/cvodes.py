@@ -40,10 +40,9 @@ class Evaluator:
 
     ``Evaluator(I)(x0, p)`` returns ``xf`` (and ``qf`` with ``quad=True``) as
     arrays of shape ``(rows, outputs)``, as ``I(x0=x0, p=p)`` would give them
-    after conversion, without the conversions to and from ``DM``, which cost
-    about three times the integrator's own fixed cost per call (benchmarks/speed.py
-    times a stroke). The buffers are per thread; a CVODES failure raises the
-    ``RuntimeError`` of a plain call.
+    after conversion, without the conversions to and from ``DM`` (most of a
+    short call's fixed cost; docs/numerics.md, "CasADi facts"). The buffers
+    are per thread; a CVODES failure raises the ``RuntimeError`` of a plain call.
     """
 
     def __init__(self, integrator, quad: bool = False):

@@ -338,10 +338,7 @@ def _t_estimates(p, lam) -> np.ndarray:
     (``(c_e + c_f) int v0 dx`` along the load-free velocity ``v0 = sqrt(2 W /
     m_s)``), its first root ``x_e``, then ``t = int dx / v`` with ``v = sqrt(2
     W / m_s)`` after ``x = x0 + (x_e - x0)(1 - cos th) / 2``, which removes
-    the ``1/sqrt`` ends. Measured within a few % of the stroke time (the load's
-    term took the loaded fuzz sets' median from 0.990 to 1.000 of it,
-    paper-eq3 with ``c_e = 40`` from 0.941 to 1.002); the answer does not
-    depend on it, only the cost.
+    the ``1/sqrt`` ends. The answer does not depend on it, only the cost.
     """
     x = p.x0 + (kick_head(p) - p.x0) * _EST_G             # (N, 257)
     f = np.asarray(model.force(p, x, 0.0, lam), dtype=float)
@@ -349,6 +346,9 @@ def _t_estimates(p, lam) -> np.ndarray:
     w = np.zeros(x.shape)
     np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * dx, axis=1, out=w[:, 1:])
     c = p.c_e + p.c_f
+    # Within a few % of the stroke time; the load's term took the loaded fuzz
+    # sets' median from 0.990 to 1.000 of it, paper-eq3 with c_e = 40 from 0.941
+    # to 1.002 (without it the first chunk of a loaded stroke ended short of the turn).
     if np.any(c > 0):
         v0 = np.sqrt(2 * np.maximum(w, 0.0) / p.m_s)
         d = np.zeros(x.shape)
