@@ -28,7 +28,8 @@ from . import cvodes, model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
-from .stroke import SimOptions, _hermite_root, hermite   # the stroke's cubic interpolant
+from .stroke import (_LEAD, _LEAD_PLAIN, SimOptions, _hermite_root,  # the stroke's rules
+                     _turn_after, hermite)
 
 __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
 
@@ -229,19 +230,29 @@ class _Phase:
         for _attempt in range(6):
             ts, ws, qs = [np.zeros(1)], [w_start[:, None]], [np.zeros(1)]
             t_off, q_off, w0, T = 0.0, 0.0, w_start, T0
+            beyond = None
             for _chunk in range(40):
                 t, w, q = self.run(w0, T)
                 self._head_check(w[0])
                 ts.append(t_off + t); ws.append(w); qs.append(q_off + q)
                 if np.any(s * w[1] <= 0):
                     break
-                t_off, q_off, w0, T = t_off + T, q_off + q[-1], w[:, -1], 2 * T
+                # a turn just past the chunk's end: Newton from its last point (stroke.py)
+                h = t[-1] - t[-2]
+                a2 = s * self.accel(w[0, -2:], w[1, -2:])
+                beyond = _turn_after(h, s * w[1, -2], a2[0], s * w[1, -1], a2[1],
+                                     1.0 + 4 * T / N / h)
+                if beyond is not None:
+                    break
+                t_off, q_off, w0 = t_off + T, q_off + q[-1], w[:, -1]
+                T = min(2 * T, max(T / 8, -1.25 * s * w[1, -1] / a2[1])) if a2[1] < 0 else 2 * T
             else:
                 raise CycleFailure(Cause.OVERDAMPED, f"the {self.phase} stroke has no turning "
                                    "point: the load and viscous friction overdamp it (it creeps "
                                    "to its rest point); lower c_e or c_f")
             t, w, q = np.concatenate(ts), np.concatenate(ws, axis=1), np.concatenate(qs)
-            k = int(np.nonzero(s * w[1, 1:] <= 0)[0][0])     # last point with s v > 0
+            # the last point with s v > 0
+            k = w.shape[1] - 1 if beyond is not None else int(np.nonzero(s * w[1, 1:] <= 0)[0][0])
             if k >= N // 8:
                 break
             T0 = 1.3 * t[k + 1]     # too few points before the turn: a finer first chunk
@@ -249,9 +260,12 @@ class _Phase:
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
                                f"the {self.phase} stroke's turning point bracket did not settle")
         wk, tk, qk = w[:, k], t[k], q[k]
-        a = self.accel(w[0], w[1])
-        lo, hi = 0.0, t[k + 1] - tk
-        d = _hermite_root(hi, s * wk[1], s * a[k], s * w[1, k + 1], s * a[k + 1])
+        if beyond is not None:
+            lo, hi, d = 0.0, math.inf, beyond
+        else:
+            a = self.accel(w[0, k:k + 2], w[1, k:k + 2])
+            lo, hi = 0.0, t[k + 1] - tk
+            d = _hermite_root(hi, s * wk[1], s * a[0], s * w[1, k + 1], s * a[1])
         for _newton in range(100):
             _, wd, qd = self.run(wk, d, end_only=True)
             x, v = wd[0, -1], wd[1, -1]
@@ -261,7 +275,8 @@ class _Phase:
             if abs(delta) <= 1e-6 * (tk + d) and abs(acc) * delta ** 2 <= 1e-6 * gap:
                 break
             lo, hi = (d, hi) if s * v > 0 else (lo, d)
-            d = d + delta if lo < d + delta < hi else 0.5 * (lo + hi)
+            d = d + delta if lo < d + delta < hi else \
+                0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
         else:
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
                                f"Newton on the {self.phase} stroke's turning time did not converge")
@@ -417,7 +432,8 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     power, ret = _Phase(c, "power"), _Phase(c, "return")
     f_power = lambda x: model.force_power(p, x, 0.0, lam, x_l)
     _check_damping(f_power, p, x_l, kick_head(p), "power")
-    T1 = 1.15 * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
+    lead = _LEAD if dirs else _LEAD_PLAIN       # as for the stroke (stroke._LEAD)
+    T1 = lead * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
     t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
     x_r = w1[0]
     g = gas(x_r)
@@ -430,7 +446,7 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     w2[2::2] = w1[2::2]               # the return stroke starts at x_R: dx/dtheta = dx_R/dtheta
     f_return = lambda x: model.force_return(p, x, 0.0, lam)
     _check_damping(f_return, p, x_r, -p.x_m, "return")
-    T2 = 1.15 * t_guess[1] if t_guess else _horizon(f_return, p, x_r, -p.x_m, g + p.f_f)
+    T2 = lead * t_guess[1] if t_guess else _horizon(f_return, p, x_r, -p.x_m, g + p.f_f)
     t2, w3, tr, xr, vr, v2r, vrk = ret.stroke(w2, T2)
     idx = [DIRECTIONS.index(d) for d in dirs]
     dx_r, dx_l = np.full(len(DIRECTIONS), math.nan), np.full(len(DIRECTIONS), math.nan)

@@ -323,3 +323,18 @@ def test_random_cycles_against_independent_integration():
         assert abs(r.x_r - x_r) <= 1e-11 and abs(r.x_l_next - x_n) <= 1e-11
         assert r.v2_power + r.v2_return == pytest.approx(v2, rel=1e-9)
         assert r.t_power + r.t_return == pytest.approx(period, rel=1e-9)
+
+
+@pytest.mark.parametrize("factor", [0.5, 0.97, 0.99, 1.0, 1.1, 2.0])
+def test_any_stroke_time_guess_gives_the_same_cycle(factor):
+    # A guess short of the stroke times ends the first chunk before the turn: Newton
+    # then starts from that chunk's end (or a further chunk follows); long, the turn
+    # lies inside the grid. Every guess gives the cycle of the independent integration.
+    p = EQ3.replace(c_e=25.0, f_f=30.0, c_f=5.0)
+    ref = simulate_cycle(p, 1.0, -0.0205, directions=("lam", "free"))
+    r = simulate_cycle(p, 1.0, -0.0205, directions=("lam", "free"),
+                       t_guess=(factor * ref.t_power, factor * ref.t_return))
+    x_r, x_n, q, period, _ = ref_cycle(p, 1.0, -0.0205)
+    assert abs(r.x_r - x_r) <= 1e-11 and abs(r.x_l_next - x_n) <= 1e-11
+    assert r.t_power + r.t_return == pytest.approx(period, rel=1e-9)
+    assert r.dx_r[:2] == pytest.approx(ref.dx_r[:2], rel=1e-7)
