@@ -28,7 +28,7 @@ from . import cvodes, model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
-from .stroke import (_LEAD, _LEAD_PLAIN, SimOptions, _hermite_root,  # the stroke's rules
+from .stroke import (SimOptions, _hermite_root, _lead, _next_chunk,  # the stroke's rules
                      _turn_after, hermite)
 
 __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
@@ -245,7 +245,7 @@ class _Phase:
                 if beyond is not None:
                     break
                 t_off, q_off, w0 = t_off + T, q_off + q[-1], w[:, -1]
-                T = min(2 * T, max(T / 8, -1.25 * s * w[1, -1] / a2[1])) if a2[1] < 0 else 2 * T
+                T = _next_chunk(T, s * w[1, -1], a2[1])
             else:
                 raise CycleFailure(Cause.OVERDAMPED, f"the {self.phase} stroke has no turning "
                                    "point: the load and viscous friction overdamp it (it creeps "
@@ -432,7 +432,7 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     power, ret = _Phase(c, "power"), _Phase(c, "return")
     f_power = lambda x: model.force_power(p, x, 0.0, lam, x_l)
     _check_damping(f_power, p, x_l, kick_head(p), "power")
-    lead = _LEAD if dirs else _LEAD_PLAIN       # as for the stroke (stroke._LEAD)
+    lead = _lead(bool(dirs))
     T1 = lead * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
     t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
     x_r = w1[0]

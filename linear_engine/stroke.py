@@ -243,6 +243,19 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 _LEAD, _LEAD_PLAIN = 1.03, 1.15
 
 
+def _lead(sensitivities: bool) -> float:
+    """The first chunk's horizon per expected turning time (see ``_LEAD``)."""
+    return _LEAD if sensitivities else _LEAD_PLAIN
+
+
+def _next_chunk(T: float, v: float, a: float) -> float:
+    """The horizon of the chunk after one of ``T`` seconds that ended short of the turn
+    at speed ``v > 0`` and acceleration ``a`` (both along the motion): to past the
+    turn as ``v / |a|`` extrapolates it (the spring stiffens: the turn comes
+    sooner), at least an eighth and at most twice as long."""
+    return min(2 * T, max(T / 8, 1.25 * v / -a)) if a < 0 else 2 * T
+
+
 def _grid(n_grid: int) -> np.ndarray:
     """Output times in ``(0, 1]``."""
     return np.linspace(0.0, 1.0, n_grid + 1)[1:]
@@ -541,7 +554,7 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
     # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
     # estimate (only computed then).
-    lead = _LEAD if opts.sensitivities else _LEAD_PLAIN
+    lead = _lead(opts.sensitivities)
     if t_guess and t_guess > 0:
         estimate, T0 = None, lead * t_guess
     else:
@@ -612,11 +625,8 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
             short = rest[0] - w[0, -1]      # still short of the rest point, and too slow
             if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
                 raise creep_error(p, lam, rest)
-        # The next chunk: to past the turn as v / |dv/dt| extrapolates it
-        # (the spring stiffens: the turn comes sooner), at most twice as long.
-        a = st.accel(*w[:2, -1])
         t_off, w0 = t_off + T, w[:, -1]
-        T = min(2 * T, max(T / 8, 1.25 * w[1, -1] / -a)) if a < 0 else 2 * T
+        T = _next_chunk(T, w[1, -1], st.accel(*w[:2, -1]))
     raise IntegrationError(lam, "no turning point found (v stayed > 0)")
 
 
