@@ -29,7 +29,7 @@ from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
 from .stroke import (SimOptions, _hermite_root, _lead, _next_chunk,  # the stroke's rules
-                     _turn_after, hermite)
+                     _next_time, _turn_after, hermite)
 
 __all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
 
@@ -147,12 +147,7 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
     par = ca.vertcat(lam, T, xl, nom, pvec)
     dae = {"x": y, "p": par, "ode": dyn, "quad": T * v ** 2}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
-    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
-          "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
-          "disable_internal_warnings": True, "show_eval_warnings": False}
-    if opts.method == "adams":
-        cv["max_order"] = 8         # as for the stroke (stroke.py): steadier near a head
+    cv = cvodes.options(opts)
     # d/dt of [z, S] in physical units: the Taylor finish of the sensitivities.
     pphys = ca.vertcat(lam, xl, nom, pvec)
     full = ca.Function("rhs", [ca.vertcat(z, ca.vec(S)), pphys],
@@ -275,8 +270,7 @@ class _Phase:
             if abs(delta) <= 1e-6 * (tk + d) and abs(acc) * delta ** 2 <= 1e-6 * gap:
                 break
             lo, hi = (d, hi) if s * v > 0 else (lo, d)
-            d = d + delta if lo < d + delta < hi else \
-                0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
+            d = _next_time(d, delta, lo, hi)
         else:
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
                                f"Newton on the {self.phase} stroke's turning time did not converge")

@@ -89,14 +89,8 @@ def _integrator(phase: str, cols: tuple, opts: SimOptions) -> cvodes.Evaluator:
     v = P.x_m * y[1] / T
     sv = [P.x_m * y[3 + 2 * j] / T for j in range(n)]
     quad = T * ca.vertcat(v ** 2, *[2 * v * s for s in sv])
-    cv = {"abstol": opts.atol, "reltol": opts.rtol, "max_num_steps": opts.max_num_steps,
-          "linear_multistep_method": opts.method,
-          "nonlinear_solver_iteration": "functional" if opts.method == "adams" else "newton",
-          "disable_internal_warnings": True, "show_eval_warnings": False,
-          # the quadratures (energy, power and their sensitivities) under error control too
-          "quad_err_con": True}
-    if opts.method == "adams":
-        cv["max_order"] = 8         # as stroke.py: steadier near a head
+    # the quadratures (energy, power and their sensitivities) under error control too
+    cv = {**cvodes.options(opts), "quad_err_con": True}
     return cvodes.Evaluator(ca.integrator(f"sens_{phase}_{n}", "cvodes", {
         "x": y, "p": ca.vertcat(u, nom), "ode": dyn, "quad": quad}, 0.0, [1.0], cv), quad=True)
 

@@ -692,11 +692,16 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         if _taylor_close(p, tk + d, x, a, delta):
             return x, v, a, sv, wd, tk + d + delta, delta
         lo, hi = (d, hi) if v > 0 else (lo, d)
-        if lo < d + delta < hi:
-            d = d + delta
-        else:
-            d = 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
+        d = _next_time(d, delta, lo, hi)
     raise IntegrationError(st.lam, "Newton on the turning time did not converge")
+
+
+def _next_time(d: float, delta: float, lo: float, hi: float) -> float:
+    """Newton's next time ``d + delta`` inside the bracket ``(lo, hi)``, else its middle
+    (``2 d`` while no step has passed the turn: ``hi`` infinite)."""
+    if lo < d + delta < hi:
+        return d + delta
+    return 0.5 * (lo + hi) if math.isfinite(hi) else 2 * d
 
 
 def _taylor_close(p, t, x, a, delta) -> bool:
