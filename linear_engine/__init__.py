@@ -13,6 +13,7 @@ from . import collection, reference
 from .batch import simulate_many, solve_many
 from .comparison import Comparison, compare
 from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
+from .cycle_batch import simulate_cycle_many, solve_cycle_many
 from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
 from .limits import IntegrationError
 from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
@@ -31,7 +32,8 @@ __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
            "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate", "solve_many",
            "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",
-           "simulate_cycle", "solve_cycle", "operating_point", "CycleResult", "CycleRun",
+           "simulate_cycle", "solve_cycle", "operating_point", "simulate_cycle_many",
+           "solve_cycle_many", "CycleResult", "CycleRun",
            "CycleIterate", "CycleFailure", "CYCLE_METHODS", "OPERATING_METHODS",
            "sensitivity", "Sensitivity", "optimize", "OptimizationResult",
            "optimal_load", "OptimalLoadResult", "load_gain_curve"]

@@ -41,22 +41,23 @@ class Evaluator:
     ``Evaluator(I)(x0, p)`` returns ``xf`` (and ``qf`` with ``quad=True``) as
     arrays of shape ``(rows, outputs)``, as ``I(x0=x0, p=p)`` would give them
     after conversion, without the conversions to and from ``DM`` (most of a
-    short call's fixed cost; docs/numerics.md, "CasADi facts"). The buffers
+    short call's fixed cost; docs/numerics.md, "CasADi facts"). With ``names =
+    ("i0", "i1")`` it calls a Function of two inputs and one output alike. The buffers
     are per thread; a CVODES failure raises the ``RuntimeError`` of a plain call.
     """
 
-    def __init__(self, integrator, quad: bool = False):
-        self.integrator, self.quad = integrator, quad
+    def __init__(self, integrator, quad: bool = False, names: tuple = ("x0", "p")):
+        self.integrator, self.quad, self.names = integrator, quad, names
         self._local = threading.local()
 
     def _buffers(self):
         I = self.integrator
         buf, run = I.buffer()
-        x0, p = np.zeros(I.nnz_in("x0")), np.zeros(I.nnz_in("p"))
-        buf.set_arg(I.index_in("x0"), memoryview(x0))
-        buf.set_arg(I.index_in("p"), memoryview(p))
+        x0, p = (np.zeros(I.nnz_in(n)) for n in self.names)
+        buf.set_arg(I.index_in(self.names[0]), memoryview(x0))
+        buf.set_arg(I.index_in(self.names[1]), memoryview(p))
         outs = []
-        for name in ("xf", "qf") if self.quad else ("xf",):
+        for name in ("xf", "qf") if self.quad else ("xf",) if "x0" in self.names else ("o0",):
             sp = I.sparsity_out(name)
             out = np.zeros((sp.size2(), sp.size1()))     # column-major: one row per output
             buf.set_res(I.index_out(name), memoryview(out))

@@ -14,12 +14,17 @@ integrator events, as for the single stroke: bracket the sign change of
 ``v`` on a grid, Newton on the time after the last grid point, and a Taylor
 finish that needs no integration. At a turn ``v = 0``, so
 ``dx_turn/dtheta = S_x`` there (the time's sensitivity drops out).
+
+The cycle is a generator (:func:`cycle_steps`) that yields each integration as
+a :class:`Request`: :func:`simulate_cycle` serves them one CVODES call each,
+:mod:`linear_engine.cycle_batch` stacks those of many cycles into one call.
 """
 from __future__ import annotations
 
 import dataclasses
 import functools
 import math
+import typing
 
 import casadi as ca
 import numpy as np
@@ -31,7 +36,7 @@ from .results import Cause, jsonable
 from .stroke import (SimOptions, _hermite_root, _lead, _next_chunk,  # the stroke's rules
                      _next_time, _turn_after, hermite)
 
-__all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "FREE_KEYS", "heat_work"]
+__all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "cycle_steps", "FREE_KEYS", "heat_work"]
 
 #: Keys that may be the design problem's second unknown: every key of the
 #: cycle's model with a ``> 0`` or ``>= 0`` rule (``x_s`` and the bounds of
@@ -121,8 +126,10 @@ def heat_work(p: EngineParams, x_l: float, x_r: float) -> float:
 # so that every component is O(1). Parameters: [lam, T, x_l, nom (3), keys...].
 
 @functools.lru_cache(maxsize=64)
-def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
-    """``dirs``: the sensitivity directions integrated (a subset of DIRECTIONS, in order)."""
+def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions, copies: int = 1):
+    """``dirs``: the sensitivity directions integrated (a subset of DIRECTIONS, in order);
+    ``copies``: stacked cycles' strokes (state, ``p`` and quadrature of copy ``i`` in
+    block ``i``; :mod:`linear_engine.cycle_batch`)."""
     P, pvec = model.symbolic_params()
     lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
     nom = ca.SX.sym("nom", len(DIRECTIONS))
@@ -145,17 +152,35 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions):
     dyn = ca.substitute(scale * rhs, phys, unscale * y)
     v = P.x_m * y[1] / T
     par = ca.vertcat(lam, T, xl, nom, pvec)
-    dae = {"x": y, "p": par, "ode": dyn, "quad": T * v ** 2}
+    quad = T * v ** 2
+    if copies > 1:
+        one = ca.Function("cycle_rhs", [y, par], [dyn, quad])
+        ny, npar = y.numel(), par.numel()
+        y, par = ca.SX.sym("y", ny * copies), ca.SX.sym("par", npar * copies)
+        dyn, quad = (ca.vec(a) for a in one.map(copies)(ca.reshape(y, ny, copies),
+                                                         ca.reshape(par, npar, copies)))
+    dae = {"x": y, "p": par, "ode": dyn, "quad": quad}
     grid = np.linspace(0.0, 1.0, opts.n_grid + 1)[1:]
     cv = cvodes.options(opts)
     # d/dt of [z, S] in physical units: the Taylor finish of the sensitivities.
     pphys = ca.vertcat(lam, xl, nom, pvec)
     full = ca.Function("rhs", [ca.vertcat(z, ca.vec(S)), pphys],
                        [ca.vertcat(f, ca.vec(dS))])
-    name = f"cycle_{phase}_{free}_s{''.join(d[0] for d in dirs)}"
+    name = f"cycle_{phase}_{free}_s{''.join(d[0] for d in dirs)}_{copies}"
     return (cvodes.Evaluator(ca.integrator(name, "cvodes", dae, 0.0, grid, cv), quad=True),
             cvodes.Evaluator(ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv),
-                             quad=True), grid, full)
+                             quad=True), grid, cvodes.Evaluator(full, names=("i0", "i1")))
+
+
+def _real_roots(a: float, b: float, c: float) -> list:
+    """The real roots of ``a s^2 + b s + c``."""
+    if a == 0:
+        return [-c / b] if b != 0 else []
+    disc = b * b - 4 * a * c
+    if disc < 0:
+        return []
+    q = -0.5 * (b + math.copysign(math.sqrt(disc), b))     # no cancellation
+    return [q / a] + ([c / q] if q != 0 else [])
 
 
 def _peak(t, v, a) -> float:
@@ -166,9 +191,8 @@ def _peak(t, v, a) -> float:
         if 0 <= j < len(t) - 1 and a[j] >= 0 >= a[j + 1]:
             h = t[j + 1] - t[j]
             c3, c2, c1, c0 = hermite(h, v[j], a[j], v[j + 1], a[j + 1])
-            for s in np.roots([3 * c3, 2 * c2, c1]):
-                if abs(s.imag) < 1e-12 and 0 <= s.real <= 1:
-                    s = s.real
+            for s in _real_roots(3 * c3, 2 * c2, c1):
+                if 0 <= s <= 1:
                     best = max(best, float(((c3 * s + c2) * s + c1) * s + c0))
     return best
 
@@ -179,8 +203,8 @@ class _Phase:
     def __init__(self, run: "_CycleSim", phase: str):
         self.c, self.phase = run, phase
         self.sign = 1.0 if phase == "power" else -1.0
-        self.I, self.I_end, self.frac, self.rhs = _integrators(phase, run.free, run.dirs,
-                                                               run.opts)
+        self.key = (phase, run.free, run.dirs, run.opts)
+        _, _, self.frac, self.rhs = _integrators(*self.key)
 
     def accel(self, x, v):
         c = self.c
@@ -189,16 +213,18 @@ class _Phase:
         return np.asarray(F, dtype=float) / c.p.m_s
 
     def run(self, w0: np.ndarray, T: float, end_only: bool = False):
+        """Integrate from physical ``w0`` over ``T`` seconds (a generator: it yields the
+        :class:`Request` and is sent its answer)."""
         c = self.c
         xm = c.p.x_m
         sc = np.tile([xm, xm / T], len(w0) // 2)
         c.calls += 1
-        try:
-            xf, qf = (self.I_end if end_only else self.I)(
-                w0 / sc, [c.lam, T, c.x_l] + c.nom + c.pv)
-        except RuntimeError as exc:
+        got = yield Request(self.key, end_only, w0 / sc,
+                            np.array([c.lam, T, c.x_l] + c.nom + c.pv))
+        if isinstance(got, str):
             raise CycleFailure(Cause.INTEGRATOR_FAILURE, f"CVODES failed on the {self.phase} "
-                               f"stroke ({cvodes.flag(exc)})") from None
+                               f"stroke ({got})")
+        xf, qf = got
         w = xf * sc[:, None]
         if not np.all(np.isfinite(w)):
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
@@ -216,7 +242,8 @@ class _Phase:
                                f"-x_m = {-c.p.x_m!r} m: lam is too large for these parameters")
 
     def stroke(self, w_start: np.ndarray, T0: float):
-        """Integrate from rest at ``w_start`` to the first turn; see the module docstring.
+        """Integrate from rest at ``w_start`` to the first turn; see the module docstring
+        (a generator of :class:`Request`).
 
         Returns (t_turn, w_turn (physical, v = 0), t, x, v samples, integral of v^2, v_peak).
         """
@@ -227,7 +254,7 @@ class _Phase:
             t_off, q_off, w0, T = 0.0, 0.0, w_start, T0
             beyond = None
             for _chunk in range(40):
-                t, w, q = self.run(w0, T)
+                t, w, q = yield from self.run(w0, T)
                 self._head_check(w[0])
                 ts.append(t_off + t); ws.append(w); qs.append(q_off + q)
                 if np.any(s * w[1] <= 0):
@@ -262,7 +289,7 @@ class _Phase:
             lo, hi = 0.0, t[k + 1] - tk
             d = _hermite_root(hi, s * wk[1], s * a[0], s * w[1, k + 1], s * a[1])
         for _newton in range(100):
-            _, wd, qd = self.run(wk, d, end_only=True)
+            _, wd, qd = yield from self.run(wk, d, end_only=True)
             x, v = wd[0, -1], wd[1, -1]
             acc = float(self.accel(x, v))
             delta = -v / acc if s * acc < 0 else math.inf
@@ -279,7 +306,7 @@ class _Phase:
         x_turn = x + v * delta + 0.5 * acc * delta ** 2
         if len(we) > 2:
             c = self.c
-            sdot = np.array(self.rhs(we, [c.lam, c.x_l] + c.nom + c.pv)).ravel()
+            sdot = self.rhs(we, [c.lam, c.x_l] + c.nom + c.pv).ravel()
             we[2:] += delta * sdot[2:]
         we[0], we[1] = x_turn, 0.0
         self._head_check(np.array([x_turn]))
@@ -340,12 +367,17 @@ def _check_damping(force, p: EngineParams, x0: float, x_end: float, phase: str) 
     j = int(np.argmax(f <= 0))
     if not f[j] <= 0:
         return
-    lo, hi = (x[j - 1] if j else x0), x[j]
-    for _ in range(60):                 # bisection on the sign of the force
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if float(force(mid)) * (x_end - x0) > 0 else (lo, mid)
-    x_eq, h = 0.5 * (lo + hi), 1e-6 * abs(x_end - x0)
-    k = -(float(force(x_eq + h)) - float(force(x_eq - h))) / (2 * h)
+    sign = math.copysign(1.0, x_end - x0)
+    lo, hi, f_lo, f_hi = (x[j - 1] if j else x0), x[j], (f[j - 1] if j else math.inf), f[j]
+    for _ in range(2):      # the sign change on two finer grids, then linear interpolation
+        xs = np.linspace(lo, hi, 65)
+        fs = np.asarray(force(xs), dtype=float) * sign
+        i = max(int(np.argmax(fs <= 0)), 1)
+        lo, hi, f_lo, f_hi = xs[i - 1], xs[i], fs[i - 1], fs[i]
+    x_eq = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo > 0 else lo
+    h = 1e-6 * abs(x_end - x0)
+    fk = np.asarray(force(np.array([x_eq + h, x_eq - h])), dtype=float)
+    k = -(fk[0] - fk[1]) / (2 * h)
     c_crit = 2.0 * math.sqrt(max(k, 0.0) * p.m_s)
     if c >= c_crit:
         raise CycleFailure(Cause.OVERDAMPED, f"the {phase} stroke has no turning point: "
@@ -359,6 +391,35 @@ def _horizon(force, p: EngineParams, x0: float, x_end: float, f0: float) -> floa
     if not (math.isfinite(t) and t > 0):      # the half period of a spring 2 f0 / span
         t = math.pi * math.sqrt(p.m_s * abs(x_end - x0) / (2.0 * abs(f0)))
     return 1.15 * t
+
+
+class Request(typing.NamedTuple):
+    """One integration a cycle asks for: the integrator (``_integrators(*key)``, grid or
+    end point) and its scaled start and parameters."""
+
+    key: tuple
+    end_only: bool
+    x0: np.ndarray
+    p: np.ndarray
+
+
+def serve(req: Request):
+    """One request answered by one CVODES call: ``(xf, qf)``, or CVODES's failure flag."""
+    try:
+        return _integrators(*req.key)[1 if req.end_only else 0](req.x0, req.p)
+    except RuntimeError as exc:
+        return cvodes.flag(exc)
+
+
+def run_steps(steps):
+    """Drive a generator of :class:`Request` (a cycle, or a solver made of cycles) to
+    its return value, one CVODES call per request."""
+    try:
+        req = next(steps)
+        while True:
+            req = steps.send(serve(req))
+    except StopIteration as done:
+        return done.value
 
 
 def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
@@ -399,6 +460,15 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     ParameterError
         On a bad ``lam``, ``x_l`` or ``free``.
     """
+    return run_steps(cycle_steps(p, lam, x_l, free=free, options=options, t_guess=t_guess,
+                                 directions=directions))
+
+
+def cycle_steps(p: EngineParams, lam: float, x_l: float | None = None, *, free: str = "c_e",
+                options: SimOptions | None = None, t_guess: tuple[float, float] | None = None,
+                directions: tuple = DIRECTIONS):
+    """:func:`simulate_cycle` as a generator: it yields each integration as a
+    :class:`Request`, is sent the answer (:func:`serve`'s) and returns the CycleRun."""
     check_positive("lam", lam)
     lam = float(lam)
     x_l = -p.x_s if x_l is None else float(x_l)
@@ -428,7 +498,7 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     _check_damping(f_power, p, x_l, kick_head(p), "power")
     lead = _lead(bool(dirs))
     T1 = lead * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
-    t1, w1, tp, xp, vp, v2p, vpk = power.stroke(w0, T1)
+    t1, w1, tp, xp, vp, v2p, vpk = yield from power.stroke(w0, T1)
     x_r = w1[0]
     g = gas(x_r)
     if abs(g) <= p.f_f or g + p.f_f >= 0:
@@ -441,7 +511,7 @@ def simulate_cycle(p: EngineParams, lam: float, x_l: float | None = None, *,
     f_return = lambda x: model.force_return(p, x, 0.0, lam)
     _check_damping(f_return, p, x_r, -p.x_m, "return")
     T2 = lead * t_guess[1] if t_guess else _horizon(f_return, p, x_r, -p.x_m, g + p.f_f)
-    t2, w3, tr, xr, vr, v2r, vrk = ret.stroke(w2, T2)
+    t2, w3, tr, xr, vr, v2r, vrk = yield from ret.stroke(w2, T2)
     idx = [DIRECTIONS.index(d) for d in dirs]
     dx_r, dx_l = np.full(len(DIRECTIONS), math.nan), np.full(len(DIRECTIONS), math.nan)
     dx_r[idx] = w1[2::2] / np.array(nom)[idx]

@@ -225,7 +225,7 @@ class EngineParams:
     def resolved(self) -> dict[str, float]:
         """Every key's value in ``keys()`` order, the optional ones resolved
         (``x_mr`` -> ``x_m``, ``n_r`` -> ``n`` when unset): the values the model uses."""
-        d = dataclasses.asdict(self)
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}  # asdict: slower
         d["x_mr"], d["n_r"] = kick_head(self), kick_index(self)
         return d
 

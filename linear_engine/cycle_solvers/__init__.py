@@ -7,6 +7,7 @@ cycle afresh: ``converged`` is that re-check, never the method's own status.
 """
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 import numbers
@@ -15,8 +16,8 @@ import time
 import numpy as np
 
 from .. import model
-from ..cycle import (FREE_KEYS, CycleFailure, CycleResult, cycle_outputs, heat_work,
-                     simulate_cycle)
+from ..cycle import (FREE_KEYS, CycleFailure, CycleResult, cycle_outputs, cycle_steps,
+                     heat_work, run_steps)
 from ..limits import HEAD_GAP
 from ..params import EngineParams, ParameterError, check_int, check_positive, kick_head
 from ..results import Cause
@@ -85,8 +86,13 @@ def _check_free(p: EngineParams, free) -> str:
     return free
 
 
+@functools.lru_cache(maxsize=4)
+def _leggauss(n: int) -> tuple:
+    return np.polynomial.legendre.leggauss(n)
+
+
 def _gauss(f, a: float, b: float, n: int = 64) -> float:
-    z, w = np.polynomial.legendre.leggauss(n)
+    z, w = _leggauss(n)
     x = 0.5 * (b - a) * z + 0.5 * (a + b)
     return float(0.5 * (b - a) * np.sum(w * f(x)))
 
@@ -141,6 +147,12 @@ def _method(name: str, allowed: tuple):
 def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0: float,
             lam0: float, start, x_r_target: float | None) -> CycleResult:
     """Re-check the method's answer by simulating the cycle afresh; build the result."""
+    return run_steps(_finish_steps(prob, method, problem, out, t0, lam0, start, x_r_target))
+
+
+def _finish_steps(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0: float,
+                  lam0: float, start, x_r_target: float | None):
+    """:func:`_finish` as a generator of integration requests."""
     p = prob.params(out.value) if out.value is not None and math.isfinite(out.value) \
         and out.value >= 0 else prob.p
     info = dict(out.info)
@@ -151,8 +163,9 @@ def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0
         prob.n_sim += 1
         # only mu's sensitivity: the answer is re-checked, not differentiated
         # (the stroke times of the method's last cycle only set the first chunk's horizon)
-        run = simulate_cycle(p, out.lam, out.x_l, free=prob.free or "c_e", options=prob.options,
-                             directions=("x_l",), t_guess=prob.t_guess)
+        run = yield from cycle_steps(p, out.lam, out.x_l, free=prob.free or "c_e",
+                                     options=prob.options, directions=("x_l",),
+                                     t_guess=prob.t_guess)
     except CycleFailure as exc:
         cause, failure = cause or exc.cause, failure or f"the re-check failed: {exc.reason}"
     except ParameterError as exc:
@@ -258,6 +271,16 @@ def solve_cycle(p: EngineParams, free: str = "c_e", x_l: float | None = None,
         or a target outside ``(-x_m, x_mr)``; an unknown method.
     """
     t0 = time.perf_counter()
+    mod, prob, lam_s, start = design_problem(p, free, x_l, x_r, lam0, start, method, tol,
+                                             options, method_options)
+    out = mod.design(prob, lam_s, start, **method_options)
+    return _finish(prob, method, "design", out, t0, lam_s, start, prob.x_r)
+
+
+def design_problem(p: EngineParams, free, x_l, x_r, lam0, start, method: str, tol,
+                   options: SimOptions | None, method_options: dict) -> tuple:
+    """``solve_cycle``'s checks of its arguments and its starts: ``(method's module,
+    CycleProblem, lam start, free key's start)``; raises ParameterError as it does."""
     mod = _method(method, CYCLE_METHODS)
     free = _check_free(p, free)
     x_l = _check_x("x_l", -p.x_s if x_l is None else x_l, p)
@@ -282,9 +305,7 @@ def solve_cycle(p: EngineParams, free: str = "c_e", x_l: float | None = None,
         check_int("max_iter", method_options["max_iter"])
     lam_s, value_s = estimate_start(p, free, x_l, x_r, lam0)
     start = value_s if start is None else float(start)
-    prob = CycleProblem(p, free, x_l, x_r, float(tol), options or SimOptions())
-    out = mod.design(prob, lam_s, start, **method_options)
-    return _finish(prob, method, "design", out, t0, lam_s, start, x_r)
+    return mod, CycleProblem(p, free, x_l, x_r, float(tol), options or SimOptions()), lam_s, start
 
 
 def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,

@@ -7,7 +7,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from ..cycle import CycleFailure, CycleIterate, CycleRun, simulate_cycle
+from ..cycle import CycleFailure, CycleIterate, CycleRun, cycle_steps, run_steps
 from ..params import EngineParams, ParameterError
 from ..results import Cause
 from ..stroke import SimOptions
@@ -51,10 +51,15 @@ class CycleProblem:
             directions: tuple = ()) -> CycleRun:
         """One counted cycle with the sensitivities ``directions`` (see ``simulate_cycle``),
         warm-started from the last one's stroke times."""
+        return run_steps(self.steps(lam, value, x_l, directions))
+
+    def steps(self, lam: float, value: float | None = None, x_l: float | None = None,
+              directions: tuple = ()):
+        """:meth:`run` as a generator of integration requests (``cycle.cycle_steps``)."""
         self.n_sim += 1
-        r = simulate_cycle(self.params(value), lam, self.x_l if x_l is None else x_l,
-                           free=self.free or "c_e", options=self.options, t_guess=self.t_guess,
-                           directions=directions)
+        r = yield from cycle_steps(self.params(value), lam, self.x_l if x_l is None else x_l,
+                                   free=self.free or "c_e", options=self.options,
+                                   t_guess=self.t_guess, directions=directions)
         self.t_guess = (r.t_power, r.t_return)
         return r
 
@@ -84,8 +89,13 @@ def record(history: list, lam, value, run: CycleRun | None, x_l: float) -> None:
 
 def try_run(prob: CycleProblem, *args, **kw) -> tuple[CycleRun | None, CycleFailure | None]:
     """``prob.run``, with a failed cycle returned rather than raised."""
+    return run_steps(try_steps(prob, *args, **kw))
+
+
+def try_steps(prob: CycleProblem, *args, **kw):
+    """:func:`try_run` as a generator of integration requests."""
     try:
-        return prob.run(*args, **kw), None
+        return (yield from prob.steps(*args, **kw)), None
     except CycleFailure as exc:
         return None, exc
     except ParameterError as exc:       # a trial value that breaks a key's rule

@@ -16,7 +16,8 @@ import math
 import numpy as np
 
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem, max_abs, record, try_run
+from ..cycle import run_steps
+from .base import CycleOutcome, CycleProblem, max_abs, record, try_run, try_steps
 
 #: Halvings of a step before the line search gives up.
 _MAX_HALVINGS = 10
@@ -38,10 +39,16 @@ def _last_step(norm: float, prev: float, tol: float) -> bool:
 
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) -> CycleOutcome:
     """Solve the design problem from ``(lam0, start)``."""
+    return run_steps(design_steps(prob, lam0, start, max_iter))
+
+
+def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40):
+    """:func:`design` as a generator of integration requests (``cycle.cycle_steps``), so
+    that many designs can be iterated in lock-step (:mod:`linear_engine.cycle_batch`)."""
     p = prob.p
     lam, k = lam0, start
     history: list = []
-    run, err = try_run(prob, lam, k, directions=_DESIGN)
+    run, err = yield from try_steps(prob, lam, k, directions=_DESIGN)
     record(history, lam, k, run, prob.x_l)
     if err:
         return CycleOutcome(lam, k, prob.x_l, 0, history, f"at the start: {err.reason}", err.cause)
@@ -89,7 +96,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 40) ->
         best = accepted = None
         for _half in range(_MAX_HALVINGS):
             lt, kt = lam + t * step[0], k + t * step[1]
-            trial, err = try_run(prob, lt, kt, directions=_DESIGN)
+            trial, err = yield from try_steps(prob, lt, kt, directions=_DESIGN)
             record(history, lt, kt, trial, prob.x_l)
             if trial is not None:
                 rt = np.array([trial.x_r - prob.x_r, trial.x_l_next - prob.x_l])
