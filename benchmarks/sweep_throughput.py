@@ -31,6 +31,13 @@ choice of method), on the same grid, serial map and 2 threads. Compare its
 points/s with the ``workers=2`` row: that comparison is why sweeps use
 processes.
 
+The cycle: ``le.sweep(problem="cycle")`` (the design problem, free key ``c_e``,
+``tol = 1e-12`` m) over ``q_in x x_m`` = 32 x 8 = 256 points of the same
+ranges on paper-eq3 (``--quick``: 8 x 4), serial, batched (waves of
+``le.solve_cycle_many``) and per point (one ``le.solve_cycle`` a point, the
+same warm starts), interleaved; reported as above, with cycles per point and
+the largest relative differences of ``lam`` and ``c_e`` between the two.
+
 Targets (printed PASS/MISS, never asserted): the whole 1000-point sweep in
 at most 30 s with 2 workers on a 2-core machine; the batched serial sweep at
 least 5x the points per second of the per-point serial sweep (issue 12).
@@ -132,6 +139,51 @@ def casadi_map(p, g, threads: int = 2) -> dict:
     return out
 
 
+def cycle_grid(quick: bool) -> dict:
+    n_q, n_x = (8, 4) if quick else (32, 8)
+    return {"q_in": np.linspace(10.0, 30.0, n_q).tolist(),
+            "x_m": np.linspace(0.024, 0.040, n_x).tolist()}
+
+
+def cycle_sweeps(quick: bool, reps: int) -> dict:
+    """The cycle sweep batched and per point, serial, interleaved."""
+    p = le.EngineParams.from_preset("paper-eq3")
+    g = cycle_grid(quick)
+    n = math.prod(len(v) for v in g.values())
+    le.solve_cycle(p)
+    times, tables = {True: [], False: []}, {}
+    for r in range(reps):
+        for batch in ((True, False) if r % 2 == 0 else (False, True)):
+            t0 = time.perf_counter()
+            tables[batch] = le.sweep(p, g, problem="cycle", workers=1, batch=batch, tol=C.TOL)
+            times[batch].append(time.perf_counter() - t0)
+    ratios = [b / a for a, b in zip(times[True], times[False])]
+    rel = lambda k: max(abs(a[k] - b[k]) / abs(b[k]) for a, b in zip(tables[True], tables[False])
+                        if a["converged"] and b["converged"])
+    same = [(a["converged"], a["cause"]) for a in tables[True]] == \
+        [(b["converged"], b["cause"]) for b in tables[False]]
+    out = {"grid": g, "n_points": n, "free": "c_e",
+           "runs": {name: summarize(times[b], tables[b], n)
+                    for name, b in (("batched", True), ("per point", False))},
+           "speedup": {"median": statistics.median(ratios), "min": min(ratios),
+                       "max": max(ratios)},
+           "max_rel_diff_lam": rel("lam"), "max_rel_diff_c_e": rel("c_e"),
+           "same_converged_and_cause": same}
+    print(f"\nCycle sweep: {n} points (q_in {len(g['q_in'])} x x_m {len(g['x_m'])}) on "
+          f"paper-eq3, design with free c_e, newton, tol {C.TOL:g} m, serial; median of {reps}")
+    print(f"  {'run':<22}{'median s':>10}{'min':>8}{'max':>8}{'points/s':>10}"
+          f"{'cycles/pt':>12}  converged")
+    for name, r in out["runs"].items():
+        print(f"  {name:<22}{r['median_s']:>10.2f}{r['min_s']:>8.2f}{r['max_s']:>8.2f}"
+              f"{r['points_per_s']:>10.1f}{r['n_sim_per_point']:>12.3f}  "
+              f"{'all' if r['all_converged'] else str(r['n_failed']) + ' NOT'}")
+    sp = out["speedup"]
+    print(f"  batched / per point: {sp['median']:.2f}x (rounds {sp['min']:.2f}-{sp['max']:.2f}x);"
+          f" max relative difference lam {out['max_rel_diff_lam']:.1e}, c_e "
+          f"{out['max_rel_diff_c_e']:.1e}; same converged/cause: {'yes' if same else 'NO'}")
+    return out
+
+
 def main(argv=None) -> int:
     ap = C.parser(__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=None, help="runs per setting (default 3, quick 1)")
@@ -195,6 +247,7 @@ def main(argv=None) -> int:
           f"{per_point['workers=2, per point']['median_s'] / runs['workers=2']['median_s']:.2f}x;"
           f" max |lam_batched - lam_per_point| = {max(b_diffs):.1e}, same converged/cause "
           f"and within 2 tol / |dx_max/dlam|: {'yes' if b_within else 'NO'}")
+    cycle = cycle_sweeps(args.quick, reps)
     cm = None
     if args.casadi_map:
         cm = casadi_map(p, g)
@@ -220,7 +273,7 @@ def main(argv=None) -> int:
            "batch_target": {"target": f"batched serial sweep >= {TARGET_BATCH:g}x per point",
                             "value": batch_speedup["median"], "status": b_status},
            "all_converged": all(r["all_converged"] for r in every.values()),
-           "casadi_map": cm,
+           "casadi_map": cm, "cycle": cycle,
            "targets": [{"target": f"1000-point sweep with 2 workers <= {TARGET_S:g} s",
                         "value_s": goal, "extrapolated": n != 1000, "status": status}],
            "elapsed_s": time.perf_counter() - t_start}

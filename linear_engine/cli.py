@@ -140,8 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--backend", default="local", choices=("local", "dask"),
                     help="local processes, or a dask.distributed cluster (default local)")
     sp.add_argument("--no-batch", dest="batch", action="store_false",
-                    help="one solve per point (default for stroke sweeps by newton: the points "
-                         "solved together in waves along the last key, le.solve_many)")
+                    help="one solve per point (default for sweeps by newton: the points "
+                         "solved together in waves along the last key, le.solve_many or "
+                         "le.solve_cycle_many)")
     sp.add_argument("--scheduler", default=None, metavar="ADDRESS",
                     help="the dask scheduler, e.g. tcp://10.0.0.5:8786 (with --backend dask)")
     sp.add_argument("--plot", metavar="DIR",

@@ -91,6 +91,11 @@ def check_sweep_throughput(out):
         assert r["points_per_s"] == pytest.approx(d["n_points"] / r["median_s"])
     assert d["runs"]["workers=2"]["workers"] == 2 and d["runs"]["serial"]["workers"] == 1
     assert [t["status"] in ("PASS", "MISS") for t in d["targets"]] == [True]
+    c = d["cycle"]                              # the cycle sweep, batched and per point
+    assert c["n_points"] == len(c["grid"]["q_in"]) * len(c["grid"]["x_m"]) == 32
+    assert c["same_converged_and_cause"] and c["max_rel_diff_lam"] <= 1e-9
+    assert all(r["all_converged"] for r in c["runs"].values())
+    assert c["speedup"]["min"] <= c["speedup"]["median"] <= c["speedup"]["max"]
 
 
 CHECKS = {"convergence.py": check_convergence, "speed.py": check_speed,

@@ -15,12 +15,12 @@ A point that fails -- not converged, an ``IntegrationError``, a
 ``ParameterError`` from an invalid combination such as ``x_m <= x_s`` -- is a
 row with ``converged = false``, its ``cause`` and its message; the sweep goes on.
 
-A stroke sweep by Newton (no method option but ``max_iter``) solves a chunk
-in waves (:func:`~linear_engine.batch.solve_many`, lock-step Newton over
-stacked strokes): wave ``j`` holds the chunk's points with index ``j`` along
-the last key (``j > 0``), started from the same neighbours as above (and
-with their turning times as the strokes' time guesses), solved by the waves
-before. The points with ``j = 0`` come first, in waves along the key before
+A sweep by Newton (no method option but ``max_iter``) solves a chunk in
+waves (lock-step Newton over stacked strokes: :func:`~linear_engine.batch.solve_many`
+of the stroke, :func:`~linear_engine.cycle_batch.solve_cycle_many` of the
+cycle): wave ``j`` holds the chunk's points with index ``j`` along the last
+key (``j > 0``), started from the same neighbours as above (and with their
+stroke times as the integrations' time guesses), solved by the waves before. The points with ``j = 0`` come first, in waves along the key before
 the last likewise (and so on); a wave of one point (the first column of a
 2-D grid) is solved alone by ``solve``, as in the per-point loop. So every
 point starts from the neighbour it would start from in the per-point loop.
@@ -125,10 +125,10 @@ def solve_point(job: Job, index: int, start: tuple) -> dict:
 
 
 def batched(job: Job) -> bool:
-    """Whether ``job``'s chunks are solved in waves of ``solve_many``: a stroke sweep by
-    Newton with no option but ``max_iter`` (solve_many has no other), unless
-    ``job.batch`` is off."""
-    return (job.batch and job.problem.name == "stroke" and job.method == "newton"
+    """Whether ``job``'s chunks are solved in waves (``solve_many`` of the stroke,
+    ``solve_cycle_many`` of the cycle): a sweep by Newton with no option but
+    ``max_iter`` (the batched solvers have no other), unless ``job.batch`` is off."""
+    return (job.batch and job.method == "newton"
             and all(k == "max_iter" for k, _ in job.options))
 
 
@@ -144,11 +144,9 @@ def _wave(grid: Grid, index: int) -> tuple:
 
 
 def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
-                t_turn: Mapping[int, float]) -> list[dict]:
-    """The rows of ``wave`` (points whose neighbours are not in it), by one ``solve_many``."""
-    from ..batch import solve_many
-    from ..results import SolveResult
-
+                guesses: Mapping[int, Any]) -> list[dict]:
+    """The rows of ``wave`` (points whose neighbours are not in it), by one batched solve
+    (``job.problem.solve_many``); ``guesses``: the solved points' stroke times."""
     rows: dict[int, dict] = {}
     todo = []                                   # (index, params, start, t_guess, res)
     for index in wave:
@@ -161,23 +159,21 @@ def _solve_wave(job: Job, wave: Sequence[int], known: Mapping[int, tuple],
             rows[index] = _row(job, index, res, INVALID_POINT, f"{type(exc).__name__}: {exc}",
                                time.perf_counter() - t0)
             continue
-        res["lam0"] = min(max(start[0], q.lam_min), q.lam_max)
-        todo.append((index, q, res["lam0"], t_turn.get(one), res))
+        todo.append((index, q, start, guesses.get(one), res))
     if todo:
         try:
-            results = solve_many([t[1] for t in todo], [t[2] for t in todo], job.tol,
-                                 sim_options=job.sim_options, t_guesses=[t[3] for t in todo],
-                                 **dict(job.options))
+            results = job.problem.solve_many(job, [t[1] for t in todo], [t[2] for t in todo],
+                                             [t[3] for t in todo], [t[4] for t in todo])
         except Exception:                       # not expected: the points alone say what
             results = [None] * len(todo)
-        for (index, q, lam0, _, res), r in zip(todo, results):
-            if isinstance(r, SolveResult):
+        for (index, q, start, _, res), r in zip(todo, results):
+            if isinstance(r, Exception):        # what the solver would refuse or raise
+                rows[index] = _row(job, index, res, *_failure(r), 0.0)
+            elif r is not None:
                 cause, message = job.problem.fill(res, r)
                 rows[index] = _row(job, index, res, cause, message, r.time_s)
-            elif isinstance(r, Exception):      # what solve would refuse or raise
-                rows[index] = _row(job, index, res, *_failure(r), 0.0)
             else:
-                rows[index] = solve_point(job, index, (lam0,))
+                rows[index] = solve_point(job, index, start)
     return [rows[i] for i in wave]
 
 
@@ -196,15 +192,15 @@ def solve_chunk(job: Job, indices: Sequence[int], known: Mapping[int, tuple],
         waves: dict[tuple, list[int]] = {}
         for index in indices:
             waves.setdefault(_wave(job.grid, index), []).append(index)
-        t_turn: dict[int, float] = {}
+        guesses: dict[int, Any] = {}
         for key in sorted(waves):
             wave = waves[key]
-            rows_of = (_solve_wave(job, wave, known, t_turn) if len(wave) > 1 else
+            rows_of = (_solve_wave(job, wave, known, guesses) if len(wave) > 1 else
                        [solve_point(job, wave[0], warm_start(wave[0], job.grid, known, job.start))])
             for row in rows_of:
                 if row["converged"]:
                     known[row["index"]] = warm_values(job.problem, row)
-                    t_turn[row["index"]] = row["t_turn"]
+                    guesses[row["index"]] = job.problem.time_guess(row)
             if emit is not None:
                 emit(rows_of)
             rows.extend(rows_of)

@@ -100,6 +100,22 @@ class StrokeSweep:
                   **dict(job.options))
         return self.fill(res, r)
 
+    def solve_many(self, job, qs: list, starts: list, guesses: list, res: list) -> list:
+        """Points ``qs`` from ``starts`` by one ``solve_many``: per point a ``SolveResult``
+        or the exception ``solve`` would raise (as an object)."""
+        from ..batch import solve_many
+
+        lam0s = [min(max(s[0], q.lam_min), q.lam_max) for q, s in zip(qs, starts)]
+        for r, lam0 in zip(res, lam0s):
+            r["lam0"] = lam0
+        return solve_many(qs, lam0s, job.tol, sim_options=job.sim_options, t_guesses=guesses,
+                          **dict(job.options))
+
+    @staticmethod
+    def time_guess(row: Mapping[str, Any]):
+        """The stroke time of a converged row, a neighbour's guess (s)."""
+        return row["t_turn"]
+
     def fill(self, res: dict, r) -> tuple[str, str]:
         """The result columns of ``res`` from ``SolveResult`` ``r``; ``(cause, message)``."""
         res.update(lam=r.lam, x_max=r.x_max, residual=r.residual, converged=bool(r.converged),
@@ -177,15 +193,39 @@ class CycleSweep:
                 "converged": False, "iterations": 0, "n_sim": 0, "lam0": start[0],
                 "start": start[1]}
 
+    @staticmethod
+    def _starts(q: EngineParams, start) -> tuple:
+        """``(lam0, start)`` of ``solve_cycle`` from a point's warm values (None: its own)."""
+        lam0, value0 = start
+        lam0 = None if not math.isfinite(lam0) else min(max(lam0, q.lam_min), q.lam_max)
+        return lam0, value0 if math.isfinite(value0) and value0 > 0 else None
+
     def solve(self, job, q: EngineParams, start, res: dict) -> tuple[str, str]:
         from ..cycle_solvers import solve_cycle
 
-        lam0, value0 = start
-        lam0 = None if not math.isfinite(lam0) else min(max(lam0, q.lam_min), q.lam_max)
-        value0 = value0 if math.isfinite(value0) and value0 > 0 else None
+        lam0, value0 = self._starts(q, start)
         r = solve_cycle(q, free=self.free, x_l=self.x_l, x_r=self.x_r, lam0=lam0,
                         start=value0, method=job.method, tol=job.tol,
                         options=job.sim_options, **dict(job.options))
+        return self.fill(res, r)
+
+    def solve_many(self, job, qs: list, starts: list, guesses: list, res: list) -> list:
+        """Points ``qs`` from ``starts`` by one ``solve_cycle_many`` (Newton): per point a
+        ``CycleResult`` or the ParameterError ``solve_cycle`` would raise (as an object)."""
+        from ..cycle_batch import solve_cycle_many
+
+        lam0s, values = zip(*(self._starts(q, s) for q, s in zip(qs, starts)))
+        return solve_cycle_many(qs, self.free, x_l=self.x_l, x_r=self.x_r, lam0s=lam0s,
+                                starts=values, tol=job.tol, options=job.sim_options,
+                                t_guesses=guesses, **dict(job.options))
+
+    @staticmethod
+    def time_guess(row: Mapping[str, Any]):
+        """The stroke times of a converged row, a neighbour's guess (s)."""
+        return (row["t_power"], row["t_return"])
+
+    def fill(self, res: dict, r) -> tuple[str, str]:
+        """The result columns of ``res`` from ``CycleResult`` ``r``; ``(cause, message)``."""
         res.update({"lam": r.lam, self.free: math.nan if r.free_value is None else r.free_value,
                     "x_l": r.x_l, "x_r": r.x_r,
                     "residual": max((abs(v) for v in r.residual), default=math.nan),

@@ -131,9 +131,10 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
         The cycle's target turning points, m (default ``-x_s``, ``+x_s`` of each
         point). ``problem="cycle"`` only.
     batch : bool
-        Solve a stroke sweep by Newton (no option but ``max_iter``) in waves of
-        :func:`~linear_engine.batch.solve_many` along the last key, in each process
-        or dask chunk (default); False: one ``solve`` per point. The rows agree to
+        Solve a sweep by Newton (no option but ``max_iter``) in waves of
+        :func:`~linear_engine.batch.solve_many` (stroke) or
+        :func:`~linear_engine.cycle_batch.solve_cycle_many` (cycle) along the last
+        key, in each process or dask chunk (default); False: one solve per point. The rows agree to
         within the solve's tolerance (they are not bit-identical) and the CSV is
         the same either way; ``batch`` is not part of the sweep's fingerprint.
     **solve_options
