@@ -367,17 +367,15 @@ def _check_damping(force, p: EngineParams, x0: float, x_end: float, phase: str) 
     j = int(np.argmax(f <= 0))
     if not f[j] <= 0:
         return
-    sign = math.copysign(1.0, x_end - x0)
-    lo, hi, f_lo, f_hi = (x[j - 1] if j else x0), x[j], (f[j - 1] if j else math.inf), f[j]
-    for _ in range(2):      # the sign change on two finer grids, then linear interpolation
-        xs = np.linspace(lo, hi, 65)
-        fs = np.asarray(force(xs), dtype=float) * sign
-        i = max(int(np.argmax(fs <= 0)), 1)
-        lo, hi, f_lo, f_hi = xs[i - 1], xs[i], fs[i - 1], fs[i]
-    x_eq = lo + (hi - lo) * f_lo / (f_lo - f_hi) if f_lo > 0 else lo
+    lo, hi, f_lo = (x[j - 1] if j else x0), x[j], (f[j - 1] if j else math.inf)
+    x_eq = lo + (hi - lo) * f_lo / (f_lo - f[j]) if math.isfinite(f_lo) else lo
+    # the stiffness there by central differences, and one Newton step on x_eq with it
+    # (k moves by ~1e-5 relative over the step: c_crit hardly depends on x_eq)
     h = 1e-6 * abs(x_end - x0)
-    fk = np.asarray(force(np.array([x_eq + h, x_eq - h])), dtype=float)
-    k = -(fk[0] - fk[1]) / (2 * h)
+    fk = np.asarray(force(np.array([x_eq + h, x_eq, x_eq - h])), dtype=float)
+    k = -(fk[0] - fk[2]) / (2 * h)
+    if k > 0 and lo <= x_eq + fk[1] / k <= hi:
+        x_eq += fk[1] / k
     c_crit = 2.0 * math.sqrt(max(k, 0.0) * p.m_s)
     if c >= c_crit:
         raise CycleFailure(Cause.OVERDAMPED, f"the {phase} stroke has no turning point: "
