@@ -60,11 +60,18 @@ __all__ = ["simulate_many", "solve_many", "MAX_COPIES"]
 MAX_COPIES = 64
 
 
+def _listed(values, key: str) -> list:
+    """``values`` (any iterable) as a list, else a ParameterError naming ``key``."""
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise ParameterError(key, values, "must be a sequence (one entry per point)")
+    return list(values)
+
+
 def _per_point(p, n: int, key: str) -> list:
     """``p`` for each of ``n`` points: one ``EngineParams`` for all, or a sequence of ``n``."""
     if isinstance(p, EngineParams):
         return [p] * n
-    ps = list(p)
+    ps = _listed(p, key)
     if len(ps) != n:
         raise ParameterError(key, f"{len(ps)} parameter sets",
                              f"must be one EngineParams or one per point ({n})")
@@ -77,7 +84,7 @@ def _per_point(p, n: int, key: str) -> list:
 def _guesses(t_guesses, n: int) -> list:
     if t_guesses is None:
         return [None] * n
-    out = list(t_guesses)
+    out = _listed(t_guesses, "t_guesses")
     if len(out) != n:
         raise ParameterError("t_guesses", f"{len(out)} values", f"must be one per point ({n})")
     for i, g in enumerate(out):
@@ -115,7 +122,7 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
         When a ``lam`` is not a finite number > 0 (key ``lams[i]``), or ``p``
         or ``t_guesses`` do not match ``lams`` in length.
     """
-    lams = list(lams)
+    lams = _listed(lams, "lams")
     for i, lam in enumerate(lams):
         check_positive(f"lams[{i}]", lam)
     lams = [float(lam) for lam in lams]
@@ -299,7 +306,7 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     tol = DEFAULT_TOL if tol is None else tol
     check_positive("tol", tol)
     check_int("max_iter", max_iter)
-    lam0s = list(lam0s)
+    lam0s = _listed(lam0s, "lam0s")
     n = len(lam0s)
     ps = _per_point(ps, n, "ps")
     guesses = _guesses(t_guesses, n)

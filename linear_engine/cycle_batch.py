@@ -30,7 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .batch import MAX_COPIES, _copies, _per_point
+from .batch import MAX_COPIES, _copies, _listed, _per_point
 from .cycle import DIRECTIONS, CycleFailure, Request, _integrators, cycle_steps, serve
 from .params import EngineParams, ParameterError
 
@@ -90,11 +90,7 @@ def _serve_stacked(reqs: list) -> list:
 
 def _pairs(t_guesses, n: int) -> list:
     """Per point ``None`` or a pair of stroke times (s); entries that are not > 0 are None."""
-    if t_guesses is None:
-        return [None] * n
-    out = list(t_guesses)
-    if len(out) != n:
-        raise ParameterError("t_guesses", f"{len(out)} values", f"must be one per point ({n})")
+    out = _per_value(t_guesses, n, "t_guesses")
     for i, g in enumerate(out):
         ok = g is None or (isinstance(g, (tuple, list)) and len(g) == 2 and all(
             isinstance(t, numbers.Real) and not isinstance(t, bool) for t in g))
@@ -108,9 +104,10 @@ def _pairs(t_guesses, n: int) -> list:
 
 
 def _per_value(values, n: int, key: str) -> list:
+    """``values`` as a list of ``n`` (None: ``n`` Nones)."""
     if values is None:
         return [None] * n
-    out = list(values)
+    out = _listed(values, key)
     if len(out) != n:
         raise ParameterError(key, f"{len(out)} values", f"must be one per point ({n})")
     return out
@@ -146,7 +143,7 @@ def simulate_cycle_many(p, lams: Sequence[float], x_ls: Sequence[float | None] |
     ParameterError
         When ``p``, ``x_ls`` or ``t_guesses`` do not match ``lams`` in length.
     """
-    lams = list(lams)
+    lams = _listed(lams, "lams")
     n = len(lams)
     ps = _per_point(p, n, "p")
     x_ls = _per_value(x_ls, n, "x_ls")
@@ -210,9 +207,9 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
         if lam0s is None:
             raise ParameterError("lam0s", lam0s, "must give one start per point when ps is "
                                  "one EngineParams")
-        n = len(lam0s)
+        n = len(_listed(lam0s, "lam0s"))
     else:
-        ps = list(ps)
+        ps = _listed(ps, "ps")
         n = len(ps)
     ps = _per_point(ps, n, "ps")
     lam0s, starts = _per_value(lam0s, n, "lam0s"), _per_value(starts, n, "starts")

@@ -150,6 +150,15 @@ def test_bad_input_names_the_key():
         le.solve_cycle_many(EQ3)
     with pytest.raises(le.ParameterError, match="x_ls"):
         le.simulate_cycle_many(EQ3, [1.0, 1.1], [-0.02])
+    for call, key in ((lambda: le.simulate_cycle_many(EQ3, 1.0), "lams"),
+                      (lambda: le.solve_cycle_many(EQ3, lam0s=1.0), "lam0s"),
+                      (lambda: le.solve_cycle_many(EQ3, lam0s=[1.0], starts=5.0), "starts"),
+                      (lambda: le.solve_cycle_many(object()), "ps"),
+                      (lambda: le.simulate_many(EQ3, 1.0), "lams"),
+                      (lambda: le.solve_many(EQ3, "1.0"), "lam0s")):
+        with pytest.raises(le.ParameterError) as e:     # not a TypeError from list()
+            call()
+        assert e.value.key == key and "sequence" in e.value.rule
     # a point solve_cycle would refuse is that ParameterError, in its slot
     bad = le.solve_cycle_many([EQ3, EQ3], "p_r")
     assert all(isinstance(r, le.ParameterError) and "p_r" in str(r) for r in bad)
