@@ -33,8 +33,15 @@ import numpy as np
 from .batch import MAX_COPIES, _copies, _listed, _per_point
 from .cycle import DIRECTIONS, CycleFailure, Request, _integrators, cycle_steps, serve
 from .params import EngineParams, ParameterError
+from .results import Cause
 
 __all__ = ["simulate_cycle_many", "solve_cycle_many", "run_many"]
+
+
+#: Causes that say the point's problem has no answer (not how it was integrated):
+#: a batched point that stops with one of them is not solved again alone.
+_NO_ANSWER = frozenset(c.value for c in (Cause.FREE_KEY_OUT_OF_BOUNDS, Cause.NO_PERIODIC_ORBIT,
+                                         Cause.STICKS, Cause.OVERDAMPED))
 
 
 def run_many(steps: Sequence) -> list:
@@ -186,10 +193,14 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
     Returns
     -------
     list
-        In the order of the points: a ``CycleResult`` (``method = "newton"``,
-        ``info["batched"] = True``), or, where ``solve_cycle`` would refuse the
-        point's inputs, that ``ParameterError`` as an object. ``time_s`` of each
-        is the batch's wall time shared equally among its points.
+        In the order of the points: a ``CycleResult`` (``method = "newton"``), or,
+        where ``solve_cycle`` would refuse the point's inputs, that
+        ``ParameterError`` as an object. A point the batch did not converge, but
+        for a cause that says its problem has no answer (the free key driven to
+        its bound, no periodic orbit in the lam bounds, friction that sticks, a
+        load that overdamps), is solved again alone by ``solve_cycle``, whose
+        result (with its diagnosis) fills the slot; ``info["batched"]`` says which. ``time_s`` of a batched
+        point is the batch's wall time shared equally among its points.
 
     Raises
     ------
@@ -197,7 +208,7 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
         On a bad ``max_iter``, or ``ps``, ``lam0s``, ``starts`` or ``t_guesses``
         that do not match in length.
     """
-    from .cycle_solvers import DEFAULT_CYCLE_TOL, _finish_steps, design_problem
+    from .cycle_solvers import DEFAULT_CYCLE_TOL, _finish_steps, design_problem, solve_cycle
     from .cycle_solvers.newton import design_steps
     from .params import check_int
 
@@ -236,6 +247,13 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
     results = run_many(steps)
     shared = (time.perf_counter() - t0) / max(len(slots), 1)
     for i, r in zip(slots, results):
-        r.info["batched"] = True
-        out[i] = dataclasses.replace(r, time_s=shared)
+        if r.converged or r.cause in _NO_ANSWER:
+            r.info["batched"] = True
+            out[i] = dataclasses.replace(r, time_s=shared)
+            continue
+        # Not finished in the batch: solved alone, as solve_cycle would (a marginal
+        # re-check can fall either side of tol with other integrations' errors).
+        out[i] = solve_cycle(ps[i], free, x_l, x_r, lam0s[i], starts[i], "newton", tol,
+                             options, max_iter=max_iter)
+        out[i].info["batched"] = False
     return out

@@ -2,6 +2,7 @@
 solves of one point at a time, and against the independent SciPy cycle of test_cycle."""
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -118,7 +119,7 @@ def test_solve_cycle_many_equals_solve_cycle():
             assert r.frequency == pytest.approx(one.frequency, rel=1e-9)
             assert r.mu == pytest.approx(one.mu, rel=1e-6)
             assert abs(r.n_sim - one.n_sim) <= 1
-        else:
+        else:                               # the problem has no answer: said alike
             assert r.message.split(":")[0] == one.message.split(":")[0]
     assert [r.cause for r in many[7:]] == ["no_periodic_orbit", "sticks",
                                            "free_key_out_of_bounds"]
@@ -127,6 +128,22 @@ def test_solve_cycle_many_equals_solve_cycle():
     x_r, x_n, *_ = ref_cycle(EQ3.replace(q_in=18.0, x_m=0.03, c_e=many[3].free_value),
                              many[3].lam, -EQ3.x_s)
     assert abs(x_r - EQ3.x_s) <= 1e-11 and abs(x_n + EQ3.x_s) <= 1e-11
+
+
+def test_a_point_the_batch_does_not_converge_is_solved_alone(monkeypatch):
+    # (a re-check within the integrator's error of tol can fall either side of it)
+    real = cb.run_many
+
+    def spoil_first(steps):
+        out = real(steps)
+        out[0] = dataclasses.replace(out[0], converged=False, cause="tolerance_not_resolvable")
+        return out
+    monkeypatch.setattr(cb, "run_many", spoil_first)
+    qs = [EQ3.replace(q_in=q) for q in (16.0, 20.0)]
+    many = le.solve_cycle_many(qs)
+    one = le.solve_cycle(qs[0])
+    assert many[0].converged and not many[0].info["batched"] and many[1].info["batched"]
+    assert (many[0].lam, many[0].free_value) == (one.lam, one.free_value)
 
 
 def test_solve_cycle_many_other_free_key_and_targets():
@@ -184,3 +201,27 @@ def test_cycle_sweep_is_batched_and_equals_the_per_point_sweep(monkeypatch):
         assert a["lam"] == pytest.approx(b["lam"], rel=1e-9)
         assert a["c_e"] == pytest.approx(b["c_e"], rel=1e-7)
         assert a["n_sim"] <= b["n_sim"] + 1
+
+
+def test_random_designs_batched_and_alone_agree():
+    # random keys of both presets (friction of both kinds, kickback head and exponent,
+    # mass, heat): the same outcome for every point, the same answer where it converges
+    rng = np.random.default_rng(11)
+    ps = []
+    for _ in range(48):
+        base = BDC if rng.random() < 0.5 else EQ3
+        ps.append(base.replace(c_e=float(rng.uniform(0, 40)), c_f=float(rng.uniform(0, 10)),
+                               f_f=float(rng.uniform(0, 60)),
+                               x_mr=float(base.x_m * rng.uniform(0.9, 1.4)),
+                               n_r=float(rng.uniform(1.1, 1.5)), m_s=float(rng.uniform(0.5, 4)),
+                               q_in=float(base.q_in * rng.uniform(0.5, 2.0))))
+    many = le.solve_cycle_many(ps, "c_e")
+    causes = set()
+    for q, r in zip(ps, many):
+        one = le.solve_cycle(q, "c_e")
+        assert (r.converged, r.cause) == (one.converged, one.cause), (r.message, one.message)
+        causes.add(r.cause)
+        if r.converged:
+            assert r.lam == pytest.approx(one.lam, rel=1e-9)
+            assert r.free_value == pytest.approx(one.free_value, rel=1e-6)
+    assert causes == {"converged", "free_key_out_of_bounds"}
