@@ -338,3 +338,24 @@ def test_any_stroke_time_guess_gives_the_same_cycle(factor):
     assert abs(r.x_r - x_r) <= 1e-11 and abs(r.x_l_next - x_n) <= 1e-11
     assert r.t_power + r.t_return == pytest.approx(period, rel=1e-9)
     assert r.dx_r[:2] == pytest.approx(ref.dx_r[:2], rel=1e-7)
+
+
+def test_a_residual_just_within_tol_takes_one_more_step():
+    # From a start whose residual is half of tol, Newton takes the step its Jacobian gives
+    # (no cycle simulated for it) instead of stopping there: the re-check then finds the
+    # residual far below tol, not just under it (where another integration can put it over).
+    tol = 1e-10
+    ref = le.solve_cycle(EQ3, tol=1e-12)
+    run = simulate_cycle(EQ3.replace(c_e=ref.free_value), ref.lam, ref.x_l,
+                         directions=("lam", "free"))
+    lam0 = ref.lam + 0.5 * tol / abs(run.dx_r[0])          # |x_R - x_s| about tol / 2
+    r = le.solve_cycle(EQ3, lam0=lam0, start=ref.free_value, tol=tol)
+    assert r.converged and r.iterations == 1 and r.info["last_step_unevaluated"]
+    assert max(map(abs, r.residual)) < 0.05 * tol
+    assert abs(r.lam - ref.lam) < 0.1 * abs(lam0 - ref.lam)
+    # the operating point alike, from x_L with a drift of about tol / 2
+    op = le.operating_point(BDC.replace(c_e=19.0743442136), 1.415153287319, tol=1e-12)
+    x0 = op.x_l + 0.5 * tol / abs(op.mu - 1)
+    o = le.operating_point(BDC.replace(c_e=19.0743442136), 1.415153287319, x_l0=x0, tol=tol)
+    assert o.converged and o.iterations == 1 and o.info["last_step_unevaluated"]
+    assert abs(o.x_l - op.x_l) < 0.1 * abs(x0 - op.x_l)

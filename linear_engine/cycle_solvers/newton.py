@@ -25,6 +25,10 @@ _MAX_HALVINGS = 10
 _MAX_AT_BOUND = 4
 #: An operating-point iterate this close to the left head (in units of x_m) ends the search.
 _NEAR_HEAD = 1e-4
+#: A residual within tol but above this fraction of it takes one more (unevaluated) Newton
+#: step, free with the Jacobian at hand: the re-check integrates the cycle with other steps
+#: and can put a residual that close to tol just over it.
+_NEAR_TOL = 0.1
 #: The sensitivities each problem's Jacobian needs (fewer directions integrate faster).
 _DESIGN, _OPERATING = ("lam", "free"), ("x_l",)
 
@@ -56,9 +60,17 @@ def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 
     prev = math.nan
     for it in range(1, max_iter + 1):
         r = np.array([run.x_r - prob.x_r, run.x_l_next - prob.x_l])
-        if max_abs(r) <= prob.tol:
-            return CycleOutcome(lam, k, prob.x_l, it - 1, history)
         J = np.array([run.dx_r[:2], run.dx_l_next[:2]])
+        if max_abs(r) <= prob.tol:
+            if max_abs(r) > _NEAR_TOL * prob.tol:
+                step = np.linalg.lstsq(J, -r, rcond=None)[0]
+                if np.all(np.isfinite(step)) and p.lam_min <= lam + step[0] <= p.lam_max \
+                        and k + step[1] > 0:
+                    lam, k = lam + step[0], k + step[1]
+                    record(history, lam, k, None, prob.x_l)
+                    return CycleOutcome(lam, k, prob.x_l, it, history,
+                                        info={"last_step_unevaluated": True})
+            return CycleOutcome(lam, k, prob.x_l, it - 1, history)
         try:
             step = -np.linalg.solve(J, r)
         except np.linalg.LinAlgError:
@@ -136,9 +148,13 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
         return CycleOutcome(lam, None, x, 0, history, f"at the start: {err.reason}", err.cause)
     for it in range(1, max_iter + 1):
         g = run.x_l_next - x
-        if abs(g) <= prob.tol:
-            return CycleOutcome(lam, None, x, it - 1, history, info={"mu": run.mu})
         dg = run.mu - 1.0
+        if abs(g) <= prob.tol:
+            if abs(g) > _NEAR_TOL * prob.tol and dg != 0 and math.isfinite(dg):
+                record(history, lam, None, None, x - g / dg)
+                return CycleOutcome(lam, None, x - g / dg, it, history,
+                                    info={"mu": run.mu, "last_step_unevaluated": True})
+            return CycleOutcome(lam, None, x, it - 1, history, info={"mu": run.mu})
         if dg == 0 or not math.isfinite(dg):
             return CycleOutcome(lam, None, x, it, history, "mu = 1: the return map is flat "
                                 "here; Newton has no step", Cause.SOLVER_FAILURE)
