@@ -638,7 +638,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                "n_computed": table.n_computed, "all_converged": table.all_converged,
                "elapsed_s": table.elapsed_s, "workers": table.workers,
                "backend": table.backend, "sweep_id": table.sweep_id,
-               "strokes_per_point": strokes,
+               ("cycles_per_point" if cycle else "strokes_per_point"): strokes,
                "plots": [str(f) for f in plots], "plot_note": note, "rows": list(table)}
         print_json(doc, p)
         return code
@@ -653,7 +653,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                           f"{'s' if table.workers != 1 else ''})" if table.n_computed else
                           "none (every point was in the CSV)")
              + (f"; {table.n_resumed} kept from the CSV" if table.n_resumed else "")),
-            ("strokes", f"{strokes:.3g} per point (mean n_sim)"),
+            ("cycles" if cycle else "strokes", f"{strokes:.3g} per point (mean n_sim)"),
             ("out", str(out))]
     conv = [r for r in table if r["converged"]]
     if conv and cycle:

@@ -166,6 +166,8 @@ def test_cli_cycle_sweep_csv_json_and_maps(capsys, tmp_path):
     for line in ("c_e        :", "frequency  :", "efficiency :", "mu         :", "(all stable)"):
         assert line in out, out
     t = read_sweep(f)
+    mean = sum(r["n_sim"] for r in t) / len(t)          # n_sim of a cycle point counts cycles
+    assert f"cycles     : {mean:.3g} per point (mean n_sim)" in out and "strokes" not in out
     assert t.problem == "cycle" and t.free == "c_e" and t.all_converged
     assert_matches_direct(t, BDC)
     code, out, err = run(capsys, "sweep", "--preset", "paper-bdc", "--problem", "cycle",
@@ -173,6 +175,7 @@ def test_cli_cycle_sweep_csv_json_and_maps(capsys, tmp_path):
     doc = json.loads(out)
     assert code == 0 and doc["problem"] == "cycle" and doc["free"] == "c_e"
     assert doc["n_resumed"] == 6 and doc["n_computed"] == 0
+    assert doc["cycles_per_point"] == pytest.approx(mean) and "strokes_per_point" not in doc
     assert [r["lam"] for r in doc["rows"]] == [r["lam"] for r in t]
 
 
