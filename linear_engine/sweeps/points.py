@@ -20,9 +20,10 @@ waves (lock-step Newton over stacked strokes: :func:`~linear_engine.batch.solve_
 of the stroke, :func:`~linear_engine.cycle_batch.solve_cycle_many` of the
 cycle): wave ``j`` holds the chunk's points with index ``j`` along the last
 key (``j > 0``), started from the same neighbours as above (and with their
-stroke times as the integrations' time guesses), solved by the waves before. The points with ``j = 0`` come first, in waves along the key before
-the last likewise (and so on); a wave of one point (the first column of a
-2-D grid) is solved alone by ``solve``, as in the per-point loop. So every
+stroke times as the integrations' time guesses), solved by the waves before.
+The points with ``j = 0`` come first, in waves along the key before the last
+likewise (and so on); a wave of one point (the first column of a 2-D grid) is
+solved alone (``solve`` or ``solve_cycle``), as in the per-point loop. So every
 point starts from the neighbour it would start from in the per-point loop.
 Rows are emitted a wave at a time. ``Job.batch = False`` keeps the per-point
 loop.
