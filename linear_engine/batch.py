@@ -81,12 +81,18 @@ def _per_point(p, n: int, key: str) -> list:
     return ps
 
 
-def _guesses(t_guesses, n: int) -> list:
-    if t_guesses is None:
+def _per_value(values, n: int, key: str) -> list:
+    """``values`` as a list of ``n`` (None: ``n`` Nones)."""
+    if values is None:
         return [None] * n
-    out = _listed(t_guesses, "t_guesses")
+    out = _listed(values, key)
     if len(out) != n:
-        raise ParameterError("t_guesses", f"{len(out)} values", f"must be one per point ({n})")
+        raise ParameterError(key, f"{len(out)} values", f"must be one per point ({n})")
+    return out
+
+
+def _guesses(t_guesses, n: int) -> list:
+    out = _per_value(t_guesses, n, "t_guesses")
     for i, g in enumerate(out):
         if g is not None and (isinstance(g, bool) or not isinstance(g, numbers.Real)):
             raise ParameterError(f"t_guesses[{i}]", g, "must be a number (s) or None")

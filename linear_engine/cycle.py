@@ -169,7 +169,9 @@ def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions, copies: i
     name = f"cycle_{phase}_{free}_s{''.join(d[0] for d in dirs)}_{copies}"
     return (cvodes.Evaluator(ca.integrator(name, "cvodes", dae, 0.0, grid, cv), quad=True),
             cvodes.Evaluator(ca.integrator(name + "_end", "cvodes", dae, 0.0, [1.0], cv),
-                             quad=True), grid, cvodes.Evaluator(full, names=("i0", "i1")))
+                             quad=True), grid,
+            # (the Taylor finish is per cycle, never stacked)
+            cvodes.Evaluator(full, names=("i0", "i1")) if copies == 1 else None)
 
 
 def _real_roots(a: float, b: float, c: float) -> list:

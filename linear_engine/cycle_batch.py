@@ -30,7 +30,7 @@ from typing import Sequence
 
 import numpy as np
 
-from .batch import MAX_COPIES, _copies, _listed, _per_point
+from .batch import MAX_COPIES, _copies, _listed, _per_point, _per_value
 from .cycle import DIRECTIONS, CycleFailure, Request, _integrators, cycle_steps, serve
 from .params import EngineParams, ParameterError
 from .results import Cause
@@ -110,16 +110,6 @@ def _pairs(t_guesses, n: int) -> list:
     return out
 
 
-def _per_value(values, n: int, key: str) -> list:
-    """``values`` as a list of ``n`` (None: ``n`` Nones)."""
-    if values is None:
-        return [None] * n
-    out = _listed(values, key)
-    if len(out) != n:
-        raise ParameterError(key, f"{len(out)} values", f"must be one per point ({n})")
-    return out
-
-
 def simulate_cycle_many(p, lams: Sequence[float], x_ls: Sequence[float | None] | None = None,
                         *, free: str = "c_e", options=None, t_guesses=None,
                         directions: tuple = DIRECTIONS) -> list:
@@ -195,12 +185,13 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
     list
         In the order of the points: a ``CycleResult`` (``method = "newton"``), or,
         where ``solve_cycle`` would refuse the point's inputs, that
-        ``ParameterError`` as an object. A point the batch did not converge, but
-        for a cause that says its problem has no answer (the free key driven to
-        its bound, no periodic orbit in the lam bounds, friction that sticks, a
-        load that overdamps), is solved again alone by ``solve_cycle``, whose
-        result (with its diagnosis) fills the slot; ``info["batched"]`` says which. ``time_s`` of a batched
-        point is the batch's wall time shared equally among its points.
+        ``ParameterError`` as an object. A point the batch did not converge is
+        solved again alone by ``solve_cycle``, whose result (with its diagnosis)
+        fills the slot, unless its cause says its problem has no answer (the free
+        key driven to its bound, no periodic orbit in the lam bounds, friction
+        that sticks, a load that overdamps); ``info["batched"]`` says which.
+        ``time_s`` of a batched point is the batch's wall time shared equally
+        among its points.
 
     Raises
     ------
