@@ -13,6 +13,7 @@ from test_cycle import ref_cycle
 import linear_engine as le
 import linear_engine.cycle_batch as cb
 from linear_engine.cycle import CycleFailure
+from linear_engine.cycle_solvers import DEFAULT_CYCLE_TOL
 
 LOSSY = EQ3.replace(c_e=25.0, f_f=30.0, c_f=5.0)
 # (params, lam, x_l): different parameter sets, bore scales and starts in one batch;
@@ -197,10 +198,29 @@ def test_cycle_sweep_is_batched_and_equals_the_per_point_sweep(monkeypatch):
     one = le.sweep(EQ3, grid, problem="cycle", workers=1, batch=False)
     assert len(sizes) == 2 and many.all_converged and one.all_converged
     for a, b in zip(many, one):
-        assert a["index"] == b["index"] and a["lam0"] == pytest.approx(b["lam0"], rel=1e-12)
-        assert a["lam"] == pytest.approx(b["lam"], rel=1e-9)
-        assert a["c_e"] == pytest.approx(b["c_e"], rel=1e-7)
+        # Batched and alone are two floating-point computations (stacked and single
+        # CVODES calls), and each point starts from its neighbour's answer, so the starts
+        # differ in their last digits: what both guarantee is the answer within tol.
+        assert a["index"] == b["index"]
+        assert a["lam0"] == pytest.approx(b["lam0"], rel=1e-8)    # a neighbour's answer
+        q = EQ3.replace(q_in=a["q_in"], x_m=a["x_m"])
+        d_lam, d_ce = _resolution(q, a["lam"], a["c_e"], 10 * DEFAULT_CYCLE_TOL)
+        assert abs(a["lam"] - b["lam"]) <= d_lam
+        assert abs(a["c_e"] - b["c_e"]) <= d_ce
         assert a["n_sim"] <= b["n_sim"] + 1
+
+
+def _resolution(p, lam, c_e, r):
+    """How far ``(lam, c_e)`` may move while the design's residuals stay within ``r`` m:
+    ``|J^-1| (r, r)`` with ``J`` the residuals' Jacobian by central differences of
+    ``simulate_cycle``."""
+    def res(lam, c_e):
+        run = le.simulate_cycle(p.replace(c_e=c_e), lam, -p.x_s, directions=())
+        return np.array([run.x_r, run.x_l_next])
+    h = np.array([1e-6 * lam, 1e-6 * c_e])
+    J = np.column_stack([(res(lam + h[0], c_e) - res(lam - h[0], c_e)) / (2 * h[0]),
+                         (res(lam, c_e + h[1]) - res(lam, c_e - h[1])) / (2 * h[1])])
+    return np.abs(np.linalg.inv(J)) @ np.array([r, r])
 
 
 def test_random_designs_batched_and_alone_agree():

@@ -3,10 +3,21 @@
 The way published free-piston simulators find the steady state. Each cycle
 starts where the last ended, ``x_L <- x_L'``; near a stable operating point
 the deviation falls by ``mu`` a cycle, so the cycles needed grow like
-``log(tol) / log(|mu|)``. Integrates without sensitivities; a progress bar
-(tqdm) shows on a terminal.
+``log(tol) / log(|mu|)``, and the drift ``d = x_L' - x_L`` is only ``(1 - mu)``
+times the distance to the fixed point. Where ``mu`` is near 1 the drift
+therefore sinks through ``tol`` slowly while the integrator's noise on it
+stays the same, so a drift that has just crossed ``tol`` can be over it again
+when the cycle is integrated afresh. The march therefore stops only once the
+drift, averaged over the last ``1 / (1 - mu)`` cycles (at most a few), is below a
+fraction of ``tol`` (:data:`STOP_FRACTION`); where it stops
+falling before that (the drift has reached the integrator's noise) it ends at
+its smallest drift and says so, with ``mu`` and the distance
+``|d| / (1 - mu)`` it implies, for the dispatcher's re-check to judge.
+Integrates without sensitivities; a progress bar (tqdm) shows on a terminal.
 """
 from __future__ import annotations
+
+import math
 
 from tqdm import tqdm
 
@@ -15,18 +26,54 @@ from .base import CycleOutcome, CycleProblem, record, try_run
 
 #: Successive growing drifts after which the march is declared unstable.
 _GROWING = 12
+#: The drift at which the march stops, as a fraction of tol: the margin that a fresh
+#: integration's noise on the drift needs.
+STOP_FRACTION = 0.5
+#: Cycles over which the drift is averaged at most, and over which mu is estimated from
+#: the drifts' decay at most (a long baseline, so that the noise on two drifts matters
+#: little against their ratio).
+_WINDOW, _BASELINE = 8, 32
+#: The noise zone: drifts below this many times the larger of tol and the integrator's
+#: resolution ``10 rtol x_m``. There mu is not estimated, and a best drift that has not
+#: fallen for as many cycles as should have halved it (at least _MIN_STALL) has reached
+#: the integrator's noise.
+_NOISE_ZONE, _MIN_STALL = 10.0, 30
+
+
+def _mu(drifts: list) -> float:
+    """The drifts' mean ratio per cycle over the last cycles (nan before there are enough)."""
+    w = min(_BASELINE, len(drifts) - 1)
+    if w < 4 or drifts[-1 - w] == 0:
+        return math.nan
+    # the magnitude over the baseline, the sign (mu < 0: the drift alternates) from the last
+    return math.copysign(abs(drifts[-1] / drifts[-1 - w]) ** (1 / w), drifts[-1] * drifts[-2])
+
+
+def _smoothed(drifts: list, mu: float) -> float:
+    """The mean ``|drift|`` over the last ``1 / (1 - |mu|)`` cycles (at most _WINDOW):
+    where ``mu`` is near 1 the drift hardly changes over them while the noise averages
+    out; where it is small, the last drift alone."""
+    w = 1 if not abs(mu) < 1 else min(_WINDOW, max(1, round(1 / (1 - abs(mu)))), len(drifts))
+    return sum(abs(d) for d in drifts[-w:]) / w
 
 
 def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                     max_cycles: int = 5000, progress: bool | None = None) -> CycleOutcome:
-    """March from ``x_l0`` until ``|x_L' - x_L| <= tol`` (``max_cycles`` at most).
+    """March from ``x_l0`` until ``|x_L' - x_L| <= STOP_FRACTION tol`` (``max_cycles`` at
+    most).
 
     ``progress``: True shows a tqdm bar, False never, None (default) on a terminal only.
+    The outcome's ``info`` has ``cycles``, ``drifts`` (m) and ``mu_estimate``, the
+    drifts' decay ratio while they were above the noise zone.
     """
     x = x_l0
     history: list = []
     drifts: list = []
     growing = 0
+    mu = math.nan                   # estimated while the drift is clear of the noise
+    best = (math.inf, x, 0)         # smallest |drift| so far: (|d|, its start, its cycle)
+    info = {"drifts": drifts}
+    zone = _NOISE_ZONE * max(prob.tol, 10 * prob.options.rtol * prob.p.x_m)
     bar = tqdm(total=max_cycles, desc="march", unit="cycle", leave=False,
                disable=None if progress is None else not progress)
     try:
@@ -34,24 +81,41 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
             run, err = try_run(prob, lam, None, x)       # no sensitivities
             record(history, lam, None, run, x)
             bar.update(1)
+            info.update(cycles=n, mu_estimate=mu)
             if err:
                 return CycleOutcome(lam, None, x, n, history, f"cycle {n} failed: {err.reason}",
-                                    err.cause, info={"cycles": n, "drifts": drifts})
+                                    err.cause, info=info)
             d = run.x_l_next - x
             drifts.append(d)
             bar.set_postfix_str(f"drift {abs(d):.2e} m", refresh=False)
+            if abs(d) > zone:
+                mu = _mu(drifts) if not math.isnan(_mu(drifts)) else mu
+            if abs(d) < best[0]:
+                best = (abs(d), x, n)
             x = run.x_l_next
-            if abs(d) <= prob.tol:
-                return CycleOutcome(lam, None, x, n, history, info={"cycles": n, "drifts": drifts})
+            if _smoothed(drifts, mu) <= STOP_FRACTION * prob.tol:
+                return CycleOutcome(lam, None, x, n, history, info=info)
+            stall = _MIN_STALL if not abs(mu) < 1 else \
+                max(_MIN_STALL, math.ceil(math.log(0.5) / math.log(abs(mu))))
+            if best[0] <= zone and n - best[2] >= stall:
+                # the re-check of the best start (whose drift was measured) judges it
+                where = (f"with mu = {mu:.4g} the fixed point is about "
+                         f"{best[0] / (1 - mu):.3g} m away" if abs(mu) < 1 else
+                         "mu was not resolved before the noise")
+                return CycleOutcome(
+                    lam, None, best[1], n, history,
+                    f"the drift stopped falling at {best[0]:.3g} m (cycle {best[2]}; none "
+                    f"smaller in the {n - best[2]} cycles since), the integrator's noise on it: "
+                    f"{where}, and tol = {prob.tol:g} m is not resolved by marching",
+                    Cause.TOL_NOT_RESOLVABLE, info=info)
             growing = growing + 1 if len(drifts) > 1 and abs(d) > abs(drifts[-2]) else 0
             if growing >= _GROWING:
                 return CycleOutcome(lam, None, x, n, history,
                                     f"the drift grew for {growing} cycles in a row: the march "
                                     "moves away (an unstable operating point, or none near "
-                                    "the start)", Cause.UNSTABLE,
-                                    info={"cycles": n, "drifts": drifts})
+                                    "the start)", Cause.UNSTABLE, info=info)
     finally:
         bar.close()
     return CycleOutcome(lam, None, x, max_cycles, history,
                         f"the drift is still {abs(drifts[-1]):.3g} m after {max_cycles} cycles",
-                        Cause.MAX_ITERATIONS, info={"cycles": max_cycles, "drifts": drifts})
+                        Cause.MAX_ITERATIONS, info=info)

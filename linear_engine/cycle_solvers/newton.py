@@ -5,7 +5,8 @@ the Jacobian's columns are the sensitivities of ``x_R`` and ``x_L'`` with
 respect to ``lam`` and the free key, carried through both strokes.
 Operating point: unknown ``x_L``, residual ``x_L' - x_L``, derivative
 ``mu - 1``. Safeguards: ``lam`` kept in ``[lam_min, lam_max]``, the free key
-above a tenth of its value per step (its rule is ``> 0`` or ``>= 0``), ``x_L``
+above a tenth of its value per step (its rule is ``> 0`` or ``>= 0``; it is
+declared driven to its bound only after steps that aim at or below 0), ``x_L``
 between the left head and ``x_R``; a step whose cycle fails or whose residual
 does not fall is halved.
 """
@@ -87,7 +88,10 @@ def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 
             hit.add("lam")
         if k + step[1] < 0.1 * k:
             t = min(t, 0.9 * k / -step[1])
-            hit.add("key")
+            if k + step[1] <= 0:
+                # only a step that aims at or below 0 says the root may lie outside; one
+                # that is merely cut to a tenth walks down to a small positive root
+                hit.add("key")
         for name in at_bound:
             at_bound[name] = at_bound[name] + 1 if name in hit else 0
         if at_bound["key"] >= _MAX_AT_BOUND:
@@ -104,7 +108,6 @@ def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 
             lam, k = lam + step[0], k + step[1]
             record(history, lam, k, None, prob.x_l)
             return CycleOutcome(lam, k, prob.x_l, it, history, info={"last_step_unevaluated": True})
-        prev = norm
         best = accepted = None
         for _half in range(_MAX_HALVINGS):
             lt, kt = lam + t * step[0], k + t * step[1]
@@ -114,9 +117,9 @@ def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 
                 rt = np.array([trial.x_r - prob.x_r, trial.x_l_next - prob.x_l])
                 nt = np.linalg.norm(rt / p.x_s)
                 if best is None or nt < best[0]:
-                    best = (nt, lt, kt, trial)
+                    best = (nt, lt, kt, trial, t)
                 if nt < (1 - 1e-4 * t) * norm or max_abs(rt) <= prob.tol:
-                    accepted = (lt, kt, trial)
+                    accepted = (lt, kt, trial, t)
                     break
             t *= 0.5
         if accepted is None:
@@ -130,7 +133,9 @@ def design_steps(prob: CycleProblem, lam0: float, start: float, max_iter: int = 
                                     Cause.TOL_NOT_RESOLVABLE if max_abs(r) <= 1e-9
                                     else Cause.DIVERGED)
             accepted = best[1:]
-        lam, k, run = accepted
+        lam, k, run, t = accepted
+        # the quadratic prediction of _last_step holds only after a full Newton step
+        prev = norm if t == 1.0 else math.nan
     return CycleOutcome(lam, k, prob.x_l, max_iter, history,
                         f"no convergence in {max_iter} Newton iterations", Cause.MAX_ITERATIONS)
 
@@ -170,7 +175,6 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
             record(history, lam, None, None, x + step)
             return CycleOutcome(lam, None, x + step, it, history, info={"mu": run.mu,
                                 "last_step_unevaluated": True})
-        prev = abs(g)
         best = None
         for _half in range(_MAX_HALVINGS):
             xt = x + t * step
@@ -179,7 +183,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
             if trial is not None:
                 gt = trial.x_l_next - xt
                 if best is None or abs(gt) < best[0]:
-                    best = (abs(gt), xt, trial)
+                    best = (abs(gt), xt, trial, t)
                 if abs(gt) < (1 - 1e-4 * t) * abs(g) or abs(gt) <= prob.tol:
                     break
             t *= 0.5
@@ -190,7 +194,8 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
             return CycleOutcome(lam, None, x, it, history, "the drift stopped falling at "
                                 f"{abs(g):.3g} m > tol = {prob.tol:g} m",
                                 Cause.TOL_NOT_RESOLVABLE if abs(g) <= 1e-9 else Cause.DIVERGED)
-        _, x, run = best
+        _, x, run, t = best
+        prev = abs(g) if t == 1.0 else math.nan      # as in the design's loop
         if x + p.x_m < _NEAR_HEAD * p.x_m:
             # the drift shrinks only because the stroke does: no fixed point on this side
             return CycleOutcome(lam, None, x, it, history, "Newton runs into the left head "

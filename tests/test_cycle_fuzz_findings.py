@@ -1,0 +1,86 @@
+"""What a held-out fuzz of the cycle found, each a regression test that fails on the code
+before its fix, judged against the independent SciPy-events cycle of test_cycle."""
+from __future__ import annotations
+
+import pytest
+from presets import BDC, EQ3
+from test_cycle import ref_cycle
+
+import linear_engine as le
+from linear_engine.cycle_solvers import march
+
+TOL = 1e-12
+
+
+def _periodic_by_reference(p, r, tol=TOL):
+    """The independent cycle at the reported answer returns to its start within 10 tol."""
+    q = p.replace(**{r.free: r.free_value}) if r.free else p
+    x_r, x_n, *_ = ref_cycle(q, r.lam, r.x_l)
+    assert abs(x_n - r.x_l) <= 10 * tol
+    return x_r
+
+
+def test_newton_operating_point_takes_no_unevaluated_step_after_a_damped_one():
+    # Its second step was halved by the line search; the quadratic prediction of the next
+    # residual (from the previous full step) does not hold after that, and the step it
+    # took without simulating was re-checked at 5.6e-12 m > tol.
+    p = EQ3.replace(p_l=123075.75281562982, p_r=159043.52205787084, q_in=17.155549649657612,
+                    m_s=1.4469262043245508, b_l=0.050630539725998416, n=1.351374469508821,
+                    f_f=11.839169360734232, c_f=5.4945238540288255, c_e=30.569245580699093)
+    r = le.operating_point(p, 0.6781324506857286, x_l0=-p.x_s, method="newton", tol=TOL)
+    assert r.converged, r.message
+    _periodic_by_reference(p, r)
+
+
+# mu = 0.986: the drift is 1.4% of the distance to the fixed point, and it sank through
+# tol at the integrator's noise, so where the old march stopped was chance.
+SLOW = BDC.replace(p_l=402874.0117787047, p_r=104205.11949889694, q_in=12.641012600457163,
+                   m_s=2.8666573194265466, b_l=0.09411041815759567, n=1.3740185577036184,
+                   f_f=8.135292977066879, c_e=6.229286236940978)
+SLOW_LAM = 1.8915780172322851
+
+
+def test_march_stops_with_a_margin_where_mu_is_near_one():
+    r = le.operating_point(SLOW, SLOW_LAM, method="march", tol=TOL, progress=False)
+    assert r.converged, r.message
+    assert 0.98 < r.mu < 0.99
+    # the drifts' decay ratio the march estimated is the multiplier
+    assert r.info["mu_estimate"] == pytest.approx(r.mu, abs=5e-3)
+    _periodic_by_reference(SLOW, r)
+    n = le.operating_point(SLOW, SLOW_LAM, method="newton", tol=TOL)
+    # both at the fixed point within what the drift's tol resolves there: tol / (1 - mu)
+    assert abs(r.x_l - n.x_l) <= 2 * TOL / (1 - r.mu)
+
+
+def test_march_says_why_where_the_drift_reaches_the_integrators_noise():
+    r = le.operating_point(SLOW, SLOW_LAM, method="march", tol=3e-14, progress=False)
+    assert not r.converged and r.cause == "tolerance_not_resolvable"
+    assert "stopped falling" in r.message and "mu = 0.98" in r.message
+    assert r.iterations < 5000                     # it stopped by itself, not at max_cycles
+
+
+def test_march_on_a_fast_point_stops_at_the_first_small_drift():
+    # the smoothing window is 1 / (1 - mu) cycles: a small mu costs no extra cycles
+    assert march._smoothed([1e-9, 1e-10, 1e-13], 0.1) == 1e-13
+    assert march._smoothed([4e-13, 8e-13, 6e-13], 0.99) == pytest.approx(6e-13)
+
+
+@pytest.mark.parametrize("keys", [dict(f_f=10.0, q_in=1.6908891978638405), dict(q_in=1e-6)])
+def test_design_newton_walks_down_to_a_small_positive_load(keys):
+    # c_e = 2.5e-6 and 1.5e-6 N s/m from a start near 1: each step is cut to a tenth of the
+    # key, and four such cuts used to end the search as 'driven to its bound'
+    p = EQ3.replace(**keys)
+    r = le.solve_cycle(p, "c_e", method="newton", tol=TOL)
+    assert r.converged, r.message
+    assert 0 < r.free_value < 1e-5
+    s = le.solve_cycle(p, "c_e", method="scipy", tol=TOL)
+    assert r.lam == pytest.approx(s.lam, abs=1e-10)
+    x_r = _periodic_by_reference(p, r)
+    assert abs(x_r - p.x_s) <= 10 * TOL
+
+
+def test_design_newton_still_reports_a_load_that_would_have_to_be_negative():
+    # the losses alone exceed the heat's work: steps aim below 0, the bound rule stays
+    p = EQ3.replace(f_f=400.0)
+    r = le.solve_cycle(p, "c_e", method="newton", tol=TOL)
+    assert not r.converged and r.cause == "free_key_out_of_bounds", r.message
