@@ -6,7 +6,9 @@ import threading
 
 import numpy as np
 
-__all__ = ["options", "flag", "Evaluator"]
+from .statuses import CVODES, cvodes_flag
+
+__all__ = ["options", "flag", "reason", "Evaluator"]
 
 _CV_FLAG = re.compile(r"CV_[A-Z_]+")
 
@@ -33,6 +35,24 @@ def flag(exc: Exception) -> str:
     """CVODES's return flag (``CV_TOO_MUCH_WORK``, ...) in a CasADi error, else its last line."""
     m = _CV_FLAG.search(str(exc))
     return m.group(0) if m else str(exc).splitlines()[-1]
+
+
+def reason(exc: Exception, max_num_steps: int | None = None) -> str:
+    """CVODES's flag in a CasADi error with what it means and what to try
+    (:func:`linear_engine.statuses.cvodes_flag`): ``"CV_TOO_MUCH_ACC (CVODES could
+    not meet ...; loosen rtol or atol ...)"``. With ``max_num_steps`` a
+    ``CV_TOO_MUCH_WORK`` names the limit (``max_num_steps = 3``)."""
+    name = flag(exc)
+    if name not in CVODES and '"NONE"' in str(exc):     # a flag SUNDIALS does not name
+        name = "NONE"
+    if name not in CVODES:
+        return cvodes_flag(str(exc))[1]
+    code = CVODES[name]
+    what = code.what
+    if name == "CV_TOO_MUCH_WORK" and max_num_steps is not None:
+        what = what.replace("its max_num_steps steps", f"its max_num_steps = {max_num_steps} "
+                                                       "steps")
+    return f"{name} ({what}; {code.fix})"
 
 
 class Evaluator:

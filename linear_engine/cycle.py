@@ -404,11 +404,12 @@ class Request(typing.NamedTuple):
 
 
 def serve(req: Request):
-    """One request answered by one CVODES call: ``(xf, qf)``, or CVODES's failure flag."""
+    """One request answered by one CVODES call: ``(xf, qf)``, or CVODES's failure flag in
+    words (:func:`linear_engine.cvodes.reason`)."""
     try:
         return _integrators(*req.key)[1 if req.end_only else 0](req.x0, req.p)
     except RuntimeError as exc:
-        return cvodes.flag(exc)
+        return cvodes.reason(exc, req.key[3].max_num_steps)
 
 
 def run_steps(steps):
@@ -485,9 +486,14 @@ def cycle_steps(p: EngineParams, lam: float, x_l: float | None = None, *, free: 
     gas = lambda x: float(A * model.pressure_left(p, x) - lam ** 2 * A * model.pressure_kick(p, x))
     F0 = float(model.force_power(p, x_l, 0.0, lam, x_l))
     if F0 <= 0:
+        # name what holds the piston: the kickback gas outweighing the push, or friction
+        push = F0 + p.f_f
+        why = (f"friction f_f = {p.f_f!r} N holds the piston against the gas's push of "
+               f"{push:.4g} N" if push > 0 else f"the kickback gas outweighs the push by "
+               f"{-push:.4g} N, before friction f_f = {p.f_f!r} N")
         raise CycleFailure(Cause.STICKS, f"no power stroke: the net force at x_L = {x_l!r} m "
-                           f"after the heat release is {F0:.4g} N <= 0 (friction f_f = "
-                           f"{p.f_f!r} N holds the piston); lower lam or f_f, or raise q_in")
+                           f"after the heat release is {F0:.4g} N <= 0 ({why}); lower lam or "
+                           "f_f, or raise q_in")
     n_s = 2 * len(dirs)
     w0 = np.zeros(2 + n_s)
     w0[0] = x_l

@@ -36,6 +36,7 @@ from .limits import IntegrationError
 from .params import EngineParams, ParameterError
 from .io import jsonable
 from .results import Cause
+from .statuses import IPOPT_SUCCESS, ipopt_status
 from .sensitivities import (CYCLE_OUTPUTS, KEYS, STROKE_OUTPUTS, _PEAKS, cycle_point,
                             key_directions, outputs_of, stroke_point)
 from .stroke import SimOptions
@@ -553,11 +554,12 @@ def _ipopt(prob: _Problem, z0, tol, max_iter):
     sol = solver(x0=z0, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg)
     st = solver.stats()
     status = st.get("return_status", "unknown")
-    ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    iters = int(st.get("iter_count", 0))
+    ok = status in IPOPT_SUCCESS
     zopt = np.clip(np.array(sol["x"]).ravel(), lbx, ubx)
     lam_g = np.array(sol["lam_g"]).ravel()
     lam_x = np.array(sol["lam_x"]).ravel()
-    return zopt, int(st.get("iter_count", 0)), None if ok else f"IPOPT returned {status}", \
+    return zopt, iters, None if ok else ipopt_status(status, f" after {iters} iterations")[1], \
         lam_g, lam_x, status
 
 
@@ -701,7 +703,8 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
             if val is not None:
                 _check_x(name, val, p)
     elif x_l is not None or x_r is not None:
-        raise ParameterError("x_l", x_l if x_l is not None else x_r,
+        key = "x_l" if x_l is not None else "x_r"
+        raise ParameterError(key, x_l if x_l is not None else x_r,
                              "targets apply to problem='cycle' (the stroke's is x_s)")
     if not (isinstance(tol, numbers.Real) and tol > 0):
         raise ParameterError("tol", tol, "must be a number > 0")
@@ -738,10 +741,13 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
     zopt, iters, failure, lam_g, lam_x, status = run(prob, z0, tol, max_iter)
     if getattr(progress, "terminal", False):
         sys.stderr.write("\n")
-    return _finish(prob, method, zopt, iters, failure, lam_g, lam_x, t0, tol)
+    # IPOPT's status as data (its words are in failure); SLSQP's message is its own words
+    status_cause = ipopt_status(status)[0] if method == "ipopt" and failure else None
+    return _finish(prob, method, zopt, iters, failure, lam_g, lam_x, t0, tol, status_cause)
 
 
-def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol):
+def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol,
+            status_cause=None):
     from .solvers import solve
 
     cause = None
@@ -816,7 +822,7 @@ def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol)
             cause = getattr(prob.errors[0], "cause", Cause.SOLVER_FAILURE)
             if not isinstance(cause, Cause):
                 cause = Cause.SOLVER_FAILURE
-        cause = cause or Cause.SOLVER_FAILURE
+        cause = cause or status_cause or Cause.SOLVER_FAILURE
         if failure and "Infeasible" in failure:
             cause = Cause.NO_PERIODIC_ORBIT
             failure = f"no design within the bounds meets the constraints ({failure})"

@@ -301,11 +301,8 @@ class _Stroke:
         try:
             w = (self.I_end if end_only else self.I)(w0 / sc, self.par) * sc[:, None]
         except RuntimeError as exc:
-            reason = cvodes.flag(exc)
-            if reason == "CV_TOO_MUCH_WORK":      # say which limit, so that it can be raised
-                reason += (f" (CVODES used its max_num_steps = {self.opts.max_num_steps} steps "
-                           "within one chunk of the stroke)")
-            raise IntegrationError(self.lam, reason) from None
+            raise IntegrationError(self.lam, cvodes.reason(exc, self.opts.max_num_steps)) \
+                from None
         if not np.all(np.isfinite(w)):
             raise IntegrationError(self.lam, "non-finite state")
         return (T if end_only else T * self.frac), w

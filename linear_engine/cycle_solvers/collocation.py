@@ -61,6 +61,7 @@ from ..cycle import CycleIterate
 from ..limits import HEAD_GAP
 from ..params import ParameterError, check_int, kick_head
 from ..results import Cause
+from ..statuses import collocation_status
 # as for the stroke: Radau IIA nodes and matrix; T_i within a factor _T_RANGE of the start
 # cycle's stroke times; positions within _X_MARGIN of the way from the targets to the heads
 from ..solvers.collocation import _T_RANGE, _X_MARGIN, _nodes
@@ -274,16 +275,20 @@ def design(prob: CycleProblem, lam0: float, start: float, **options) -> CycleOut
 
     def not_solved(s):
         p = prob.p
-        what = (f"IPOPT returned {s['status']} on {meshes[-1]} intervals per phase "
-                f"(collocation residual {s['resid']:.3g})")
+
+        def what(at=""):
+            return collocation_status(s["status"], s["resid"], 1e-8,
+                                      f" on {meshes[-1]} intervals per phase{at}")
         if min(abs(s["lam"] - p.lam_min), abs(s["lam"] - p.lam_max)) <= 1e-6 * s["lam"]:
-            return outcome(s, what + f" with lam = {s['lam']:.6g} at a bound of [lam_min, "
-                           f"lam_max] = [{p.lam_min!r}, {p.lam_max!r}]", Cause.NO_PERIODIC_ORBIT)
+            return outcome(s, what(f" with lam = {s['lam']:.6g} at a bound of [lam_min, "
+                                   f"lam_max] = [{p.lam_min!r}, {p.lam_max!r}]")[1],
+                           Cause.NO_PERIODIC_ORBIT)
         if s["k"] <= 1e-6 * start:
-            return outcome(s, what + f" with {prob.free} = {s['k']:.3g} at its bound",
+            return outcome(s, what(f" with {prob.free} = {s['k']:.3g} at its bound")[1],
                            Cause.FREE_KEY_OUT_OF_BOUNDS)
-        return outcome(s, what, Cause.MAX_ITERATIONS
-                       if s["status"] == "Maximum_Iterations_Exceeded" else Cause.SOLVER_FAILURE)
+        status_cause, why = what()
+        return outcome(s, why, Cause.MAX_ITERATIONS
+                       if status_cause is Cause.MAX_ITERATIONS else Cause.SOLVER_FAILURE)
 
     if not sol["ok"]:
         return not_solved(sol)

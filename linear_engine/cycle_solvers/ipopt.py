@@ -18,6 +18,7 @@ import casadi as ca
 import numpy as np
 
 from ..results import Cause
+from ..statuses import IPOPT_SUCCESS, ipopt_status
 from .base import Callback, CycleOutcome, CycleProblem, cycle_function, record, try_run
 
 
@@ -33,12 +34,15 @@ def _solver(prob: CycleProblem, g, x, max_iter: int):
                       "show_eval_warnings": False})
 
 
-def _status(solver) -> tuple[int, str | None]:
+def _status(solver) -> tuple[int, str | None, Cause | None]:
+    """``(iterations, failure, cause)``: failure and cause None when IPOPT solved it."""
     st = solver.stats()
     iters = int(st.get("iter_count", 0))
     status = st.get("return_status", "unknown")
-    ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    return iters, None if ok else f"IPOPT returned {status} after {iters} iterations"
+    if status in IPOPT_SUCCESS:
+        return iters, None, None
+    cause, failure = ipopt_status(status, f" after {iters} iterations")
+    return iters, failure, cause
 
 
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) -> CycleOutcome:
@@ -50,7 +54,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
     solver = _solver(prob, g, u, max_iter)
     sol = solver(x0=[1.0, 1.0], lbx=[p.lam_min / lam0, 0.0], ubx=[p.lam_max / lam0, math.inf],
                  lbg=0.0, ubg=0.0)
-    iters, failure = _status(solver)
+    iters, failure, status_cause = _status(solver)
     lam, k = (float(v) for v in np.array(sol["x"]).ravel() * scale)
     lam = min(max(lam, p.lam_min), p.lam_max)      # IPOPT relaxes bounds by ~1e-8
     k = max(k, 0.0)
@@ -61,7 +65,7 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
     elif failure:
         at_lam_bound = min(abs(lam - p.lam_min), abs(lam - p.lam_max)) <= 1e-6 * lam
         cause = Cause.FREE_KEY_OUT_OF_BOUNDS if k <= 1e-6 * start else \
-            Cause.NO_PERIODIC_ORBIT if at_lam_bound else Cause.SOLVER_FAILURE
+            Cause.NO_PERIODIC_ORBIT if at_lam_bound else status_cause
     return CycleOutcome(lam, k, prob.x_l, iters, f.ev.history, failure, cause,
                         info={"ipopt_iter_count": iters})
 
@@ -92,10 +96,10 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     x = ca.MX.sym("x")
     solver = _solver(prob, g_fun(x), x, max_iter)
     sol = solver(x0=x_l0 / p.x_m, lbx=-1.0 + 1e-6, ubx=1.0, lbg=0.0, ubg=0.0)
-    iters, failure = _status(solver)
+    iters, failure, status_cause = _status(solver)
     x_l = float(sol["x"]) * p.x_m
     cause = None
     if failure:
-        cause = errors[0].cause if errors else Cause.SOLVER_FAILURE
+        cause = errors[0].cause if errors else status_cause
     return CycleOutcome(lam, None, x_l, iters, history, failure, cause,
                         info={"ipopt_iter_count": iters})

@@ -15,9 +15,20 @@ Jacobian is CasADi's own forward sensitivity of the integrators. Start: one
 simulated cycle at the starting point gives ``T_1``, ``T_2`` (and ``x_R``).
 A root can be a later turn (v = 0 again after a bounce): the dispatcher's
 re-check, which finds the *first* turns by simulating, catches that.
+
+A segment spans a whole stroke in one integration, so its global error is
+about ``rtol x_m`` times the stroke's steps' worth of accumulation: at the
+cycle's default tolerances that is the size of ``tol`` itself, above the
+rootfinder's ``abstol = tol / 10``, and the Newton line search then stalls
+on the integrator's noise (where it stalls turns on the last bit of
+``pow``). The segments therefore integrate at a tenth of the options'
+tolerances (:func:`segment_options`). A rootfinder that still stops short
+returns its point when its position residuals are within ``tol``, for the
+re-check to judge; farther off it fails with the rootfinder's status in words.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import casadi as ca
@@ -25,15 +36,24 @@ import numpy as np
 
 from ..cycle import CycleIterate, _integrators
 from ..results import Cause
+from ..statuses import rootfinder_status
 from .base import CycleOutcome, CycleProblem, start_cycle, try_run
 
 _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no directions)
+#: The segments' integrator tolerances relative to the options' (see the module's docstring).
+SEGMENT_TIGHTENING = 0.1
+
+
+def segment_options(options):
+    """The options ``options`` with ``rtol`` and ``atol`` tightened for whole-stroke segments."""
+    return dataclasses.replace(options, rtol=options.rtol * SEGMENT_TIGHTENING,
+                               atol=options.atol * SEGMENT_TIGHTENING)
 
 
 def _segment(prob: CycleProblem, phase: str, x0, lam, T, x_l, pv):
     """Scaled end state ``(x/x_m, v T/x_m)`` of one stroke from rest at ``x0`` over ``T``."""
     p = prob.p
-    I_end = _integrators(phase, prob.free or "c_e", (), prob.options)[1].integrator
+    I_end = _integrators(phase, prob.free or "c_e", (), segment_options(prob.options))[1].integrator
     y = I_end(x0=ca.vertcat(x0 / p.x_m, 0), p=ca.vertcat(lam, T, x_l, *_NOM, pv))["xf"]
     return y[0], y[1]
 
@@ -58,19 +78,30 @@ def residual_function(prob: CycleProblem, design: bool, scale: np.ndarray) -> ca
     return ca.Function("cycle_shooting", [u], [res])
 
 
-def _solve(prob, G, u0, scale, history, lam, value, design, max_iter):
+def _solve(prob, G, u0, scale, max_iter):
+    """``(answer, failure, cause, iterations)`` of the rootfinder on ``G`` from ``u0``."""
     rf = ca.rootfinder("cycle_rf", "newton", G, {
         "abstol": 0.1 * prob.tol / prob.p.x_m, "abstolStep": 1e-16, "max_iter": max_iter,
         "error_on_fail": False})
     try:
         u = np.array(rf(u0)).ravel()
     except RuntimeError as exc:
-        return None, f"rootfinder failed: {str(exc).splitlines()[-1]}", 0
+        return None, f"rootfinder failed: {str(exc).splitlines()[-1]}", Cause.SOLVER_FAILURE, 0
     st = rf.stats()
     iters = int(st.get("iter_count", 0))
     prob.n_sim += iters + 1            # each iteration: one integration of both segments
-    ok = st.get("success", False) and np.all(np.isfinite(u))
-    return u * scale, None if ok else f"rootfinder: {st.get('return_status', 'failed')}", iters
+    if not np.all(np.isfinite(u)):
+        return u * scale, "the rootfinder ended at a non-finite point", Cause.DIVERGED, iters
+    if st.get("success", False):
+        return u * scale, None, None, iters
+    # positions are residuals 0 and 2, scaled by x_m; within tol the re-check judges
+    miss = float(np.max(np.abs(np.array(G(u)).ravel()[[0, 2]]))) * prob.p.x_m
+    prob.n_sim += 1
+    if miss <= prob.tol:
+        return u * scale, None, None, iters
+    cause, sentence = rootfinder_status(st, max_iter)
+    return u * scale, f"{sentence} (its turning points miss by {miss:.3g} m, tol " \
+                      f"{prob.tol:g} m)", cause, iters
 
 
 def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) -> CycleOutcome:
@@ -80,9 +111,9 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
         return failed
     scale = np.array([lam0, start, run.t_power, run.t_return])
     G = residual_function(prob, True, scale)
-    u, failure, iters = _solve(prob, G, np.ones(4), scale, history, lam0, start, True, max_iter)
+    u, failure, cause, iters = _solve(prob, G, np.ones(4), scale, max_iter)
     if u is None:
-        return CycleOutcome(lam0, start, prob.x_l, iters, history, failure, Cause.SOLVER_FAILURE)
+        return CycleOutcome(lam0, start, prob.x_l, iters, history, failure, cause)
     lam, k, T1, T2 = (float(v) for v in u)
     history.append(CycleIterate(lam, k, prob.x_l, math.nan, math.nan))
     if not (k >= 0 and prob.p.lam_min <= lam <= prob.p.lam_max and T1 > 0 and T2 > 0):
@@ -91,8 +122,8 @@ def design(prob: CycleProblem, lam0: float, start: float, max_iter: int = 50) ->
         cause = Cause.FREE_KEY_OUT_OF_BOUNDS if k < 0 else Cause.NO_PERIODIC_ORBIT
         return CycleOutcome(lam0 if not lam > 0 else lam, start if k < 0 else k, prob.x_l, iters,
                             history, failure, cause, info={"T_1": T1, "T_2": T2})
-    return CycleOutcome(lam, k, prob.x_l, iters, history, failure,
-                        Cause.SOLVER_FAILURE if failure else None, info={"T_1": T1, "T_2": T2})
+    return CycleOutcome(lam, k, prob.x_l, iters, history, failure, cause,
+                        info={"T_1": T1, "T_2": T2})
 
 
 def operating_point(prob: CycleProblem, lam: float, x_l0: float,
@@ -106,15 +137,14 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     scale = np.array([prob.p.x_m, prob.p.x_m, run.t_power, run.t_return])
     G = residual_function(prob, False, scale)
     u0 = np.array([x_l0, run.x_r, run.t_power, run.t_return]) / scale
-    u, failure, iters = _solve(prob, G, u0, scale, history, lam, None, False, max_iter)
+    u, failure, cause, iters = _solve(prob, G, u0, scale, max_iter)
     if u is None:
-        return CycleOutcome(lam, None, x_l0, iters, history, failure, Cause.SOLVER_FAILURE)
+        return CycleOutcome(lam, None, x_l0, iters, history, failure, cause)
     x_l, x_r = float(u[0]), float(u[1])
     history.append(CycleIterate(lam, None, x_l, x_r, math.nan))
     if not -prob.p.x_m < x_l < x_r:
         return CycleOutcome(lam, None, x_l0, iters, history, failure or
                             f"the root x_L = {x_l:.6g} m lies outside (-x_m, x_R)",
                             Cause.NO_PERIODIC_ORBIT)
-    return CycleOutcome(lam, None, x_l, iters, history, failure,
-                        Cause.SOLVER_FAILURE if failure else None,
+    return CycleOutcome(lam, None, x_l, iters, history, failure, cause,
                         info={"T_1": float(u[2]), "T_2": float(u[3])})

@@ -73,6 +73,7 @@ from .. import model, reference
 from ..params import EngineParams, ParameterError, kick_head
 from ..limits import IntegrationError
 from ..results import Cause
+from ..statuses import collocation_status
 from .base import Outcome, RootProblem, check_int, record
 from .shooting import scaled_ode
 
@@ -426,10 +427,11 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
     record(history, prob.lam0, x0_sim)
     iterates = lams[1:-1]
 
-    failures = []
+    failures, cause = [], None
     if not ok:
-        failures.append(f"IPOPT returned {status} (collocation residual {sol['resid']:.3g}) "
-                        f"after {info['ipopt_iter_count']} iterations")
+        cause, why = collocation_status(status, sol["resid"], 1e-8,
+                                        f" after {info['ipopt_iter_count']} iterations")
+        failures.append(why)
     elif opts.estimate_error:
         sol, n, more = _refine(prob, opts, tr, edges, sol, iterates, info)
         failures += more
@@ -440,7 +442,7 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
     record(history, lam, sol["xs"][-1] * p.x_m if ok else math.nan)
     return Outcome(lam, info["ipopt_iter_count"], history,
                    failure="; ".join(failures) or None, info=info,
-                   cause=Cause.MAX_ITERATIONS if not ok and status == "Maximum_Iterations_Exceeded"
+                   cause=(cause if cause is Cause.MAX_ITERATIONS else None) if not ok
                    else info.pop("cause", None))
 
 
@@ -474,8 +476,9 @@ def _refine(prob: RootProblem, opts: Options, tr: _Transcription, edges, sol, it
         info["ipopt_iter_count"] += info["refined_ipopt_iter_count"]
         if not _status_ok(st_f, sol_f["resid"]):
             info["x_max_error_estimate"] = math.nan      # that of the last pair solved
-            return sol, n, [f"the refined solve (n_mesh = {2 * n}) returned "
-                            f"{info['refined_ipopt_status']}: no discretization error estimate"]
+            why = collocation_status(info["refined_ipopt_status"], sol_f["resid"], 1e-8)[1]
+            return sol, n, [f"the refined solve (n_mesh = {2 * n}) failed, so there is no "
+                            f"discretization error estimate: {why}"]
         dlam = abs(sol["lam"] - sol_f["lam"])
         if slope is None:
             slope = _slope(prob, sol["lam"])

@@ -35,7 +35,7 @@ import casadi as ca
 
 from ..params import ParameterError
 from ..xmax import xmax_function
-from ..results import Cause
+from ..statuses import IPOPT_SUCCESS, ipopt_status
 from .base import (Outcome, RootProblem, check_positive, check_int, flat_branch_start, flat_edge,
                    history_since)
 
@@ -109,13 +109,13 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
     history = history_since(ev, start)
     status = st.get("return_status", "unknown")
     iters = int(st.get("iter_count", len(history)))
-    failure = None
-    if status not in ("Solve_Succeeded", "Solved_To_Acceptable_Level"):
-        failure = f"IPOPT returned {status} after {iters} iterations"
+    failure = cause = None
+    if status not in IPOPT_SUCCESS:
+        cause, failure = ipopt_status(status, f" after {iters} iterations")
     if len(ev.errors) > n_err:
         failure = (failure or "IPOPT met a failed stroke") + f"; first stroke error: {ev.errors[n_err]}"
     return Outcome(lam_out, iters, history, failure=failure,
-                   cause=Cause.MAX_ITERATIONS if status == "Maximum_Iterations_Exceeded" else None,
+                   cause=cause,
                    info={"ipopt_iter_count": iters, "ipopt_status": status, "lam_start": lam_start,
                          "ubx": ubx})
 

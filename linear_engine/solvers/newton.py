@@ -20,6 +20,7 @@ import casadi as ca
 
 
 from ..results import Cause
+from ..statuses import rootfinder_status
 from ..xmax import xmax_function
 from .base import (Outcome, RootfinderOptions, RootProblem, Schedule, flat_branch_start,
                    flat_edge, history_since, record, rootfinder_options)
@@ -140,8 +141,9 @@ def _run_casadi(prob: RootProblem, opts: Options) -> Outcome:
     sol = float(rf(flat_branch_start(prob)))     # Newton cannot leave the flat branch
     st = rf.stats()
     history = history_since(prob.ev, start)
+    cause, sentence = rootfinder_status(st, opts.max_iter, opts.plugin)
+    failed = not st.get("success", False)
     return Outcome(sol, int(st.get("iter_count", len(history))), history,
-                   failure=None if st.get("success", False) else
-                   f"casadi rootfinder ({opts.plugin}) returned {st.get('return_status', 'failure')}",
+                   failure=sentence if failed else None, cause=cause if failed else None,
                    info={"rootfinder_status": st.get("return_status"), "plugin": opts.plugin})
 

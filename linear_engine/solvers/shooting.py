@@ -46,6 +46,7 @@ from ..params import ParameterError
 from ..stroke import SimOptions
 from ..xmax import Differentiable
 from ..results import Cause
+from ..statuses import rootfinder_status
 from .base import (Outcome, RootfinderOptions, RootProblem, flat_branch_start, record,
                    rootfinder_options)
 
@@ -119,6 +120,7 @@ class _Shooter:
         self.v_scale = (p.x_s - p.x0) / T_guess
         self.pv = list(p.resolved().values())
         self.I = _integrator(prob.ev.options)
+        self.max_num_steps = prob.ev.options.max_num_steps
         self.n_int = 0
         self.n_restart = 0              # strokes simulated by _restart (in RootProblem.ev)
         self.history: list = []
@@ -136,7 +138,7 @@ class _Shooter:
             w = self.I([p.x0 / xm, 0.0, 0, 0, 0, 0], [lam, T] + self.pv)
         except RuntimeError as exc:
             self.errors.append(f"integration failed at lam = {lam:.6g}, T = {T:.6g} s: "
-                               f"{cvodes.flag(exc)}")
+                               f"{cvodes.reason(exc, self.max_num_steps)}")
             out = (np.full(2, math.nan), np.full((2, 2), math.nan))
             self._last = (u, out)
             return out
@@ -228,8 +230,8 @@ def _restart(prob: RootProblem, sh: _Shooter, lam: float, step: float, norm: flo
 
 
 def _casadi(sh: _Shooter, u0, abstol: float, opts: Options
-            ) -> tuple[np.ndarray, int, str | None, dict]:
-    """CasADi's rootfinder on the same residual: ``(u, iterations, failure, info)``."""
+            ) -> tuple[np.ndarray, int, str | None, dict, Cause]:
+    """CasADi's rootfinder on the same residual: ``(u, iterations, failure, info, cause)``."""
     res = Differentiable("shoot_r", lambda u: sh(u)[0], lambda u: sh(u)[1], 2, 2, ("u", "R"))
     u = ca.MX.sym("u", 2)
     rf = ca.rootfinder("shooting_rf", opts.plugin, ca.Function("R", [u], [res(u)]),
@@ -238,13 +240,12 @@ def _casadi(sh: _Shooter, u0, abstol: float, opts: Options
     st = rf.stats()
     status = st.get("return_status", "unknown")
     iters = int(st.get("iter_count", len(sh.history)))
-    failure = None if st.get("success", False) else \
-        f"casadi rootfinder ({opts.plugin}) stopped without success (status {status!r}) " \
-        f"after {iters} iterations"
+    cause, why = rootfinder_status(st, opts.max_iter, opts.plugin)
+    failure = None if st.get("success", False) else why
     info = {"rootfinder_status": status, "plugin": opts.plugin}
     if sol[0] < 0:      # the model holds lam only as lam^2: -lam is the same root
         sol[0], info["mirrored"] = -sol[0], True
-    return sol, iters, failure, info
+    return sol, iters, failure, info, cause
 
 
 def _t_guess(prob: RootProblem, lam: float) -> float:
@@ -270,14 +271,17 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
     info = {"T_guess": T_g, "lam_start": lam_start, "backend": opts.backend}
     if opts.backend == "own":
         sol, iters, failure = _newton(prob, sh, u0, abstol, opts.max_iter)
+        limited = failure is not None and failure.startswith("max_iter =")
     else:
-        sol, iters, failure, more = _casadi(sh, u0, abstol, opts)
+        sol, iters, failure, more, rf_cause = _casadi(sh, u0, abstol, opts)
         info.update(more)
+        limited = rf_cause is Cause.MAX_ITERATIONS
     if sh.errors and (failure or opts.backend == "casadi"):
         failure = (failure or "the shooting met a failed integration") + f"; first: {sh.errors[0]}"
     lam, T = float(sol[0]), float(sol[1]) * T_g
     info.update({"T": T, "n_shooting_integrations": sh.n_int, "n_restart_strokes": sh.n_restart})
-    near = failure is None or "stalled" in failure
+    # (own backend: its residual stalled at the integrator's accuracy, near the root)
+    near = failure is None or (opts.backend == "own" and "stalled" in failure)
     if near and math.isfinite(lam) and p.lam_min <= lam <= p.lam_max:
         try:
             s = prob.ev(lam)             # solve's re-check reuses this stroke (cached)
@@ -291,6 +295,5 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
             failure += (f" (T = {T:.6g} s, first turn at {s.t_turn:.6g} s); "
                         "try lam0 nearer the root")
     return Outcome(lam, iters, sh.history, failure=failure, info=info, n_sim_extra=sh.n_int,
-                   cause=Cause.MAX_ITERATIONS if failure and not sh.errors and (
-                       failure.startswith("max_iter =")
-                       or info.get("rootfinder_status") == "max_iteration_reached") else None)
+                   cause=Cause.MAX_ITERATIONS if failure and not sh.errors and limited
+                   else None)
