@@ -7,6 +7,12 @@ Every subcommand takes the shared options of :func:`_common_parser`
 Exit codes: 0 success; 1 a computation that did not succeed (a solver that
 did not converge, a failed integration); 2 bad input. Errors are one line on
 stderr, ``linear-engine: error: <key> = <value>: <rule>``, never a traceback.
+
+Every option that writes (``--out``, ``--plot``) is checked by :func:`check_output`
+before anything runs, and an option that the chosen mode of a command would not
+use (``--format`` without ``--plot``, the cycle's ``--free`` with the stroke, ...)
+is refused rather than ignored. ``linear-engine --version`` prints the version; a
+bare ``linear-engine`` is a usage error whose line lists the commands.
 """
 from __future__ import annotations
 
@@ -41,6 +47,23 @@ def _print_error(message: str) -> None:
     print(f"{PROG}: error: {_one_line(message)}", file=sys.stderr)
 
 
+class _Given(argparse.Action):
+    """``store`` that also records its ``dest`` in ``namespace.given``.
+
+    A value typed on the command line can then be told from the default, so
+    that an option the chosen mode does not use is refused, not ignored.
+    """
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        setattr(namespace, self.dest, values)
+        setattr(namespace, "given", set(getattr(namespace, "given", ())) | {self.dest})
+
+
+def _given(args: argparse.Namespace, dest: str) -> bool:
+    """Whether the option of ``dest`` was on the command line (a :class:`_Given` option)."""
+    return dest in getattr(args, "given", ())
+
+
 def _common_parser(preset_default: str | None = DEFAULT_PRESET) -> argparse.ArgumentParser:
     """The options every subcommand shares (a parent parser).
 
@@ -48,7 +71,7 @@ def _common_parser(preset_default: str | None = DEFAULT_PRESET) -> argparse.Argu
     """
     common = argparse.ArgumentParser(add_help=False)
     g = common.add_argument_group("parameters and output")
-    g.add_argument("--preset", default=preset_default, metavar="NAME",
+    g.add_argument("--preset", default=preset_default, metavar="NAME", action=_Given,
                    help=f"base parameter set, one of {', '.join(PRESETS)} "
                         f"(default {preset_default or 'all'})")
     g.add_argument("--params", metavar="FILE",
@@ -66,7 +89,11 @@ def _common_parser(preset_default: str | None = DEFAULT_PRESET) -> argparse.Argu
 def build_parser() -> argparse.ArgumentParser:
     """The parser of ``linear-engine`` with all its subcommands."""
     parser = _Parser(prog=PROG, description="Stroke design of free-piston linear generators: "
-                                            "the kickback bore scale lam = b_r / b_l.")
+                                            "the kickback bore scale lam = b_r / b_l.",
+                     epilog=f"'{PROG} COMMAND --help' shows the options of a command.")
+    from . import __version__
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}",
+                        help="print the version and exit")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
     common = _common_parser()
 
@@ -168,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
     _sensitivity_parser(sub, common)
     _optimize_parser(sub, common)
     _optimal_load_parser(sub, common)
+    # each command and its one-line help, for the error of a bare `linear-engine`
+    parser.commands = [(a.dest, a.help) for a in sub._choices_actions]
     return parser
 
 
@@ -189,22 +218,51 @@ def _problem_args(sp) -> None:
                          "energy invariant; a sweep's other points start from a neighbour)")
 
 
+#: Why each of the cycle's options means nothing to the stroke (its error's reason).
+_CYCLE_ONLY = {"--free": "the stroke has one unknown, lam",
+               "--start": "the stroke has one unknown, lam",
+               "--x-l": "the stroke starts from rest at x0: --set x0=X",
+               "--x-r": "the stroke's target is x_s: --set x_s=X"}
+
+
+def _refuse_cycle_options(args, flags: Sequence[str]) -> None:
+    """The cycle's ``flags`` (None when not given) refused with ``--problem stroke``."""
+    if args.problem != "stroke":
+        return
+    for flag in flags:
+        value = getattr(args, flag[2:].replace("-", "_"))
+        if value is not None:
+            raise ParameterError(flag, value, f"applies to --problem cycle only, not to "
+                                 f"--problem stroke ({_CYCLE_ONLY[flag]})")
+
+
 def _check_problem(args) -> bool:
     """Whether ``args`` ask for the cycle; the cycle's flags refused with the stroke."""
     if args.problem not in ("stroke", "cycle"):
         raise ParameterError("--problem", args.problem, "must be one of stroke, cycle")
-    if args.problem == "stroke":
-        for flag, value in (("--free", args.free), ("--x-l", args.x_l), ("--x-r", args.x_r),
-                            ("--start", args.start)):
-            if value is not None:
-                raise ParameterError(flag, value, "applies to --problem cycle only (the "
-                                     "stroke has one unknown, lam)")
+    _refuse_cycle_options(args, ("--free", "--x-l", "--x-r", "--start"))
     return args.problem == "cycle"
 
 
+def _check_combinations(args: argparse.Namespace) -> None:
+    """Options that only some mode of a command uses, refused in the others.
+
+    Every command with ``--plot`` uses ``--format`` only with it (reproduce,
+    without ``--plot``, always writes its figures).
+    """
+    if hasattr(args, "plot") and args.plot is None and _given(args, "fmt"):
+        raise ParameterError("--format", args.fmt, "needs --plot: without --plot no figure is "
+                             "written")
+
+
 def format_arg(sp, help_text, default="png"):
-    """The ``--format png|pdf|svg`` option of a figure-writing subcommand."""
-    sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, help=help_text)
+    """The ``--format png|pdf|svg`` option of a figure-writing subcommand.
+
+    Recorded as given (:class:`_Given`): without ``--plot`` it is refused
+    (:func:`_check_combinations`).
+    """
+    sp.add_argument("--format", dest="fmt", default=default, choices=FORMATS, action=_Given,
+                    help=help_text)
 
 
 def _methods():
@@ -284,9 +342,55 @@ def _with_origin(exc: ParameterError, args: argparse.Namespace) -> str:
             f"line: set it with --set {exc.key}=VALUE)")
 
 
+def check_output(option: str, value: str | os.PathLike, *, folder: bool) -> Path:
+    """The path of an option that writes (``--out``, ``--plot``), checked; creates nothing.
+
+    One rule for every such option of every command: the folder that is to
+    hold the output must exist. For a FILE (``sweep --out``, ``simulate
+    --plot``) that is its folder; for a DIR (``--plot DIR``, ``reproduce --out
+    DIR``) it is DIR's parent: DIR itself is created when the output is written,
+    as ``mkdir DIR`` would, never with missing parents, so that a mistyped path
+    is refused instead of becoming a tree of new folders.
+
+    Parameters
+    ----------
+    option : str
+        The option, as the error names it (e.g. ``"--out"``).
+    value : str or Path
+        The path as given.
+    folder : bool
+        True when ``value`` names a folder to write into, False for a file.
+
+    Returns
+    -------
+    Path
+        ``value`` as a Path.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``option`` and ``value``: a file where a folder should be, a
+        folder that cannot be written (:func:`linear_engine.io.check_folder`), or
+        a folder that does not exist.
+    """
+    text = os.fspath(value)
+    path = Path(text)
+    # check_folder first: a file on the way or a read-only folder is the real cause
+    if folder:
+        check_folder(option, path)
+    else:
+        check_folder(option, path.parent, text)
+    if not path.parent.is_dir():
+        made = f"; {option} makes the folder {path.name!r} in an existing one, not its parents" \
+            if folder else ""
+        raise ParameterError(option, text, f"the folder {os.fspath(path.parent)!r} does not "
+                             f"exist: create it first{made}")
+    return path
+
+
 def writable_folder(key: str, folder: str | os.PathLike, value: str | None = None) -> Path:
     """:func:`linear_engine.io.check_folder`, then the folder is created (for writers that
-    do not make it)."""
+    do not make it): call it when the output is written, after :func:`check_output`."""
     path = check_folder(key, folder, value)
     try:
         path.mkdir(parents=True, exist_ok=True)
@@ -325,9 +429,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         except ParameterError as exc:      # the library's rule, under the option's name
             raise ParameterError({"path": "--plot", "format": "--format"}.get(exc.key, exc.key),
                                  exc.value, exc.rule) from None
-        check_folder("--plot", plot_file.parent, args.plot)
-    elif args.fmt is not None:
-        raise ParameterError("--format", args.fmt, "needs --plot FILE")
+        check_output("--plot", args.plot, folder=False)
     s = simulate(p, lam, options=sim_options(args))
     if plot_file is not None:
         from .plotting import stroke_figure
@@ -347,7 +449,9 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         ("t_turn", f"{s.t_turn * 1e3:.7g} ms"),
         ("dx_max/dlam", f"{s.dx_max_dlam:.7g} m"),
         ("energy_out", f"{s.energy_out:.7g} J"),
-        ("moves", "yes" if s.moves else "no (net force at x0 <= 0: x_max = x0)"),
+        # the net force at x0 falls with lam and f_f and grows with q_in: one advice holds
+        ("moves", "yes" if s.moves else "no (net force at x0 <= 0: x_max = x0; lower lam or "
+                                        "f_f, or raise q_in)"),
     ] + ([("plot", str(plot_file))] if plot_file is not None else []))
     return EXIT_OK
 
@@ -441,7 +545,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
         return _cmd_compare_collection(args)
     p = load_params(args)
     lam0, tol = _solver_inputs(args)
-    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     c = compare(p, lam0=lam0, tol=DEFAULT_TOL if tol is None else tol,
                 sim_options=sim_options(args))
     plot_file = None
@@ -491,20 +595,21 @@ def _cmd_compare_collection(args: argparse.Namespace) -> int:
     from .solvers import DEFAULT_TOL
     from .study import run_study
 
-    if args.params or args.set_items or args.sim_items:
+    if _given(args, "preset") or args.params or args.set_items or args.sim_items:
         raise ParameterError("--collection", args.collection, "does not combine with "
-                             "--params, --set or --sim (every case carries its parameters)")
+                             "--preset, --params, --set or --sim (every case carries its "
+                             "parameters)")
     lam0, tol = _solver_inputs(args)
     lam0 = 1.0 if lam0 is None else lam0          # the study starts every case there (clipped)
     tag = None if args.collection == "all" else args.collection
     cases = collection.cases(tag)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     res = run_study(cases, tol=DEFAULT_TOL if tol is None else tol, lam0=lam0,
                     progress=not args.json)
     plots = []
     if plot_dir is not None:
         from .plotting import profile_figures
-        plots = profile_figures(res, plot_dir, args.fmt)
+        plots = profile_figures(res, writable_folder("--plot", plot_dir), args.fmt)
     if args.json:
         doc = res.to_dict()
         doc["tag"], doc["lam0"] = tag, lam0
@@ -525,7 +630,11 @@ def cmd_reproduce(args: argparse.Namespace) -> int:
     """``linear-engine reproduce --out DIR``: the paper's figures and report.md."""
     from .reproduction import reproduce
 
-    out = check_folder("--out", args.out)
+    if args.sim_items:
+        raise ParameterError("--sim", " ".join(args.sim_items), "does not apply to reproduce "
+                             "(the paper's numbers are computed with the default integrator "
+                             "options)")
+    out = check_output("--out", args.out, folder=True)
     res = reproduce(out, args.fmt, names=(args.preset,) if args.preset else None,
                     params_file=args.params, changes=parse_set_items(args.set_items))
     if args.json:
@@ -565,6 +674,31 @@ def _parse_workers(text: str | None) -> int | None:
     return n
 
 
+def _sweep_error(exc: ParameterError, args: argparse.Namespace) -> ParameterError:
+    """The library's error on a key of :data:`_SWEEP_FLAGS` or :data:`_SWEEP_KEYS` under its
+    flag (``--out`` with the path as given); any other error as it is."""
+    if exc.key in _SWEEP_FLAGS:
+        return ParameterError(_SWEEP_FLAGS[exc.key], exc.value, exc.rule)
+    if exc.key in _SWEEP_KEYS:
+        return ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
+                              else exc.value, exc.rule)
+    return exc
+
+
+def _check_sweep(p: EngineParams, grid, *, method, workers, out, resume, backend, scheduler,
+                 batch, problem, free, x_l, x_r, **solve_options) -> None:
+    """Every argument of :func:`linear_engine.sweep` checked, nothing created.
+
+    ``sweep`` itself creates a missing folder of ``out``; the command refuses
+    one (:func:`check_output`), but only after the library's checks, so that a
+    bad option is reported first even when the output's folder is missing too.
+    """
+    from .sweeps.problems import problem_of
+    from .sweeps.runner import _check      # the checks sweep() runs first, without writing
+    _check(p, grid, method, workers, out, resume, backend, scheduler,
+           problem_of(problem, free, x_l, x_r), solve_options, batch)
+
+
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``linear-engine sweep --grid KEY=START:STOP:NUM ... --out FILE.csv``."""
     import logging
@@ -591,23 +725,24 @@ def cmd_sweep(args: argparse.Namespace) -> int:
             raise ParameterError("--option", key, "is not a method option: use its own flag "
                                  f"(--{key.replace('_', '-')})")
     workers = _parse_workers(args.workers)
-    if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
-        check_folder("--plot", args.plot)
     out = Path(args.out)
+    kwargs = dict(method=args.method, workers=workers, out=out, resume=args.resume,
+                  backend=args.backend, scheduler=args.scheduler, batch=args.batch,
+                  **problem_args, **starts, sim_options=sim_options(args), **options)
+    try:                             # the library's checks first: they name the real mistake
+        _check_sweep(p, grid, **kwargs)
+    except ParameterError as exc:
+        raise _sweep_error(exc, args) from None
+    check_output("--out", out, folder=False)
+    if args.plot is not None:        # created after the sweep: a rejected one leaves nothing
+        check_output("--plot", args.plot, folder=True)
     muted = logging.root.manager.disable
     if args.backend == "dask":       # dask logs a lost scheduler as tracebacks: one line says it
         logging.disable(logging.CRITICAL)
     try:
-        table = sweep(p, grid, method=args.method, workers=workers, out=out, resume=args.resume,
-                      progress=args.progress, backend=args.backend, scheduler=args.scheduler,
-                      batch=args.batch, **problem_args, **starts, sim_options=sim_options(args), **options)
+        table = sweep(p, grid, progress=args.progress, **kwargs)
     except ParameterError as exc:
-        if exc.key in _SWEEP_FLAGS:
-            raise ParameterError(_SWEEP_FLAGS[exc.key], exc.value, exc.rule) from None
-        if exc.key in _SWEEP_KEYS:
-            raise ParameterError(_SWEEP_KEYS[exc.key], args.out if exc.key in ("out", "resume")
-                                 else exc.value, exc.rule) from None
-        raise
+        raise _sweep_error(exc, args) from None
     except (OSError, RuntimeError) as exc:     # a write that failed, a worker or cluster gone
         detail = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
         _print_error(f"sweep into {args.out} stopped: {detail}; the rows written so far are "
@@ -686,7 +821,7 @@ def _cmd_compare_cycle(args: argparse.Namespace) -> int:
     p = load_params(args)
     tol = parse_optional("tol", args.tol)
     free = "c_e" if args.free is None else args.free
-    plot_dir = check_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     c = compare_cycle(p, free=free, x_l=parse_optional("x_l", args.x_l),
                       x_r=parse_optional("x_r", args.x_r), lam0=parse_optional("lam0", args.lam0),
                       start=parse_optional("start", args.start),
@@ -764,8 +899,8 @@ def _cycle_parser(sub, common) -> None:
                         description="Design: lam and one free key (default c_e) whose periodic "
                                     "cycle turns at x_L and x_R. With --operating-point: where "
                                     "the engine settles at a given lam (unknown x_L).")
-    sp.add_argument("--free", default="c_e", metavar="KEY",
-                    help="the design's second unknown (default c_e)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the design's second unknown (default c_e; not with --operating-point)")
     sp.add_argument("--x-l", dest="x_l", default=None, metavar="X",
                     help="left turning point, m (default -x_s; the start with --operating-point)")
     sp.add_argument("--x-r", dest="x_r", default=None, metavar="X",
@@ -820,11 +955,12 @@ def cmd_cycle(args: argparse.Namespace) -> int:
     p = load_params(args)
     tol = parse_optional("tol", args.tol)
     tol = DEFAULT_CYCLE_TOL if tol is None else tol
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     if args.operating_point:
         if args.lam is None:
             raise ParameterError("--lam", None, "is required with --operating-point")
-        for flag, value in (("--x-r", args.x_r), ("--lam0", args.lam0), ("--start", args.start)):
+        for flag, value in (("--free", args.free), ("--x-r", args.x_r), ("--lam0", args.lam0),
+                            ("--start", args.start)):
             if value is not None:
                 raise ParameterError(flag, value, "applies to the design problem only "
                                      "(not with --operating-point)")
@@ -835,7 +971,8 @@ def cmd_cycle(args: argparse.Namespace) -> int:
     else:
         if args.lam is not None:
             raise ParameterError("--lam", args.lam, "needs --operating-point (a design finds lam)")
-        r = solve_cycle(p, free=args.free, x_l=parse_optional("x_l", args.x_l),
+        r = solve_cycle(p, free="c_e" if args.free is None else args.free,
+                        x_l=parse_optional("x_l", args.x_l),
                         x_r=parse_optional("x_r", args.x_r), lam0=parse_optional("lam0", args.lam0),
                         start=parse_optional("start", args.start),
                         method=args.method, tol=tol, options=sim_options(args))
@@ -844,7 +981,7 @@ def cmd_cycle(args: argparse.Namespace) -> int:
     plot_file = None
     if plot_dir is not None and r.t.size >= 3:
         from .plotting import cycle_figure
-        plot_file = cycle_figure(r, q, plot_dir / "cycle", args.fmt)
+        plot_file = cycle_figure(r, q, writable_folder("--plot", plot_dir) / "cycle", args.fmt)
     if args.json:
         doc = r.to_dict()
         if plot_file is not None:
@@ -875,8 +1012,8 @@ def _sensitivity_parser(sub, common) -> None:
                                     "(d output / d key)(key / output).")
     sp.add_argument("--problem", default="stroke", choices=("stroke", "cycle"),
                     help="the stroke (lam with x_max = x_s) or the cycle's design (default stroke)")
-    sp.add_argument("--free", default="c_e", metavar="KEY",
-                    help="the cycle's free key (default c_e)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the cycle's free key (default c_e; --problem cycle)")
     _target_args(sp)
     sp.add_argument("--outputs", default=None, metavar="A,B",
                     help="outputs to differentiate, comma-separated (default lam,t_turn for "
@@ -891,11 +1028,12 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     """``linear-engine sensitivity``: derivatives and elasticities of the solved outputs."""
     from .sensitivities import sensitivity
 
+    _refuse_cycle_options(args, ("--free", "--x-l", "--x-r"))
     p = load_params(args)
     outputs = None if args.outputs is None else [o.strip() for o in args.outputs.split(",")]
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     try:
-        s = sensitivity(p, args.problem, outputs, free=args.free,
+        s = sensitivity(p, args.problem, outputs, free="c_e" if args.free is None else args.free,
                         x_l=parse_optional("x_l", args.x_l),
                         x_r=parse_optional("x_r", args.x_r), options=sim_options(args))
     except ParameterError as exc:
@@ -906,7 +1044,7 @@ def cmd_sensitivity(args: argparse.Namespace) -> int:
     files = []
     if plot_dir is not None:
         from .plotting import tornado_figures
-        files = tornado_figures(s, plot_dir, args.fmt)
+        files = tornado_figures(s, writable_folder("--plot", plot_dir), args.fmt)
     if args.json:
         doc = s.to_dict()
         doc["plots"] = [str(f) for f in files]
@@ -944,8 +1082,8 @@ def _optimize_parser(sub, common) -> None:
                     help="start of a varied key (default its value in the parameter set)")
     sp.add_argument("--problem", default="cycle", choices=("cycle", "stroke"),
                     help="the periodic cycle (default; recommended) or the single stroke")
-    sp.add_argument("--free", default="c_e", metavar="KEY",
-                    help="the cycle's free key (default c_e)")
+    sp.add_argument("--free", default=None, metavar="KEY",
+                    help="the cycle's free key (default c_e; --problem cycle)")
     _target_args(sp)
     sp.add_argument("--method", default="ipopt", choices=("ipopt", "slsqp"),
                     help="ipopt (exact first derivatives; default) or slsqp (finite differences)")
@@ -976,6 +1114,7 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     """``linear-engine optimize``: the optimal design within bounds and constraints."""
     from .optimization import optimize
 
+    _refuse_cycle_options(args, ("--free", "--x-l", "--x-r"))
     p = load_params(args)
     if not args.vary:
         raise ParameterError("--vary", None, "give at least one KEY=LO:HI")
@@ -985,14 +1124,15 @@ def cmd_optimize(args: argparse.Namespace) -> int:
     for item in args.start:
         key, value = split_item("--start", item, "x_m=0.03")
         start[key.strip()] = parse_float(f"--start {key}", value)
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     r = optimize(p, maximize=args.maximize, minimize=args.minimize, vary=vary, constraints=cons,
-                 problem=args.problem, free=args.free, x_l=parse_optional("x_l", args.x_l),
-                 x_r=parse_optional("x_r", args.x_r), start=start or None, method=args.method,
-                 options=sim_options(args))
+                 problem=args.problem, free="c_e" if args.free is None else args.free,
+                 x_l=parse_optional("x_l", args.x_l), x_r=parse_optional("x_r", args.x_r),
+                 start=start or None, method=args.method, options=sim_options(args))
     files = []
     if plot_dir is not None and r.history:
         from .plotting import history_figure
+        plot_dir = writable_folder("--plot", plot_dir)
         files.append(history_figure(r, plot_dir / "history", args.fmt))
         if r.problem == "cycle" and r.check is not None and r.check.t.size >= 3:
             from .plotting import cycle_figure
@@ -1049,8 +1189,12 @@ def _optimal_load_parser(sub, common) -> None:
 def cmd_optimal_load(args: argparse.Namespace) -> int:
     """``linear-engine optimal-load``: the optimal generator force and its power gain."""
     from .cycle_solvers import solve_cycle
-    from .optimal_control import optimal_load
+    from .optimal_control import check_u_max, optimal_load
 
+    if args.sim_items:
+        raise ParameterError("--sim", " ".join(args.sim_items), "does not apply to "
+                             "optimal-load (the optimal force is found by collocation, not by "
+                             "the integrator)")
     p = load_params(args)
     u_max = parse_float("u_max", args.u_max)
     n = parse_float("n_intervals", args.n_intervals)
@@ -1060,10 +1204,11 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
     for g in gains:
         if not g > 0:
             raise ParameterError("gains", g, "must be force bounds > 0 (N)")
-    plot_dir = writable_folder("--plot", args.plot) if args.plot is not None else None
     x_l, x_r = parse_optional("x_l", args.x_l), parse_optional("x_r", args.x_r)
-    if not (isinstance(u_max, float) and u_max > 0):
-        raise ParameterError("u_max", u_max, "must be a finite number > 0 (N)")
+    # the library's rule, before the passive design is solved
+    u_max = check_u_max(p, u_max, x_l)
+    gains = [check_u_max(p, g, x_l, key="gains") for g in gains]
+    plot_dir = check_output("--plot", args.plot, folder=True) if args.plot is not None else None
     passive = solve_cycle(p, free="c_e", x_l=x_l, x_r=x_r)
     if not passive.converged:
         _print_error(f"no passive design holds this stroke: {passive.message}")
@@ -1074,7 +1219,8 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
     plot_file = None
     if plot_dir is not None and r.converged:
         from .plotting import optimal_load_figure
-        plot_file = optimal_load_figure(r, plot_dir / "optimal_load", args.fmt, passive=passive,
+        plot_file = optimal_load_figure(r, writable_folder("--plot", plot_dir) / "optimal_load",
+                                        args.fmt, passive=passive,
                                         curve=[c for c in curve if c.converged] or None)
     if args.json:
         doc = r.to_dict()
@@ -1093,7 +1239,7 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
                 ("power", f"{r.power:.6g} W (error estimate {r.error_estimate:.2g} W)"),
                 ("passive design", f"{r.passive_power:.6g} W (c_e = {r.passive_c_e:.6g} N s/m, "
                                    f"lam = {r.passive_lam:.8g})"),
-                ("gain", f"{100 * r.gain:+.3f} %")]
+                ("gain", f"{100 * r.gain:+.3f} %" if math.isfinite(r.gain) else "-")]
         rows += [(f"gain at u_max = {c.u_max:g} N",
                   f"{100 * c.gain:+.3f} % ({c.power:.6g} W)" if c.converged else c.message)
                  for c in curve]
@@ -1106,16 +1252,27 @@ def cmd_optimal_load(args: argparse.Namespace) -> int:
 
 # -- entry point -----------------------------------------------------------------
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``linear-engine`` with ``argv`` (default ``sys.argv[1:]``); return the exit code."""
+    """Run ``linear-engine`` with ``argv`` (default ``sys.argv[1:]``); return the exit code.
+
+    Without arguments: a usage error (exit 2, nothing was asked for) whose one
+    line gives the usage and every command with its one-line help.
+    """
     from .stroke import IntegrationError
 
+    argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
+    if not argv:
+        commands = " | ".join(f"{name}: {text}" for name, text in parser.commands)
+        _print_error(f"COMMAND is required ({parser.format_usage().strip()}); the commands are "
+                     f"{commands}; '{PROG} COMMAND --help' shows the options of one")
+        return EXIT_BAD_INPUT
     try:
         args = parser.parse_args(argv)
-    except SystemExit as exc:          # --help (0) or a usage error (2, already printed)
+    except SystemExit as exc:          # --help, --version (0) or a usage error (2, printed)
         return exc.code if isinstance(exc.code, int) else EXIT_BAD_INPUT
     func: Callable[[argparse.Namespace], int] = args.func
     try:
+        _check_combinations(args)
         return func(args)
     except ParameterError as exc:
         _print_error(_with_origin(exc, args))

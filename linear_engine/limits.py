@@ -125,7 +125,7 @@ def head_error(p: EngineParams, lam: float, detail: str = "") -> IntegrationErro
     name = "x_m" if p.x_mr is None else "x_mr"
     reason = (f"the piston reaches the kickback head {name} = {x_mr!r} m ({name} - x < "
               f"{HEAD_GAP:g} {name} = {gap:.3g} m, where x_max cannot be told from {name})"
-              f"{detail}: lam is too small for these parameters; use a larger lam (raise lam_min)")
+              f"{detail}: lam is too small for these parameters; use a larger lam (to solve: raise lam_min)")
     if p.x_s >= x_mr - gap:
         reason += f"; x_s itself lies within {gap:.3g} m of {name}: lower x_s or raise {name}"
     return IntegrationError(lam, reason, reaches_head=True, x_limit=x_mr)

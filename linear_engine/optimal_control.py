@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import numbers
+import re
 import time
 
 import casadi as ca
@@ -37,10 +38,64 @@ from . import model
 from .params import EngineParams, ParameterError
 from .io import jsonable
 from .results import Cause
+from .statuses import ipopt_status
 
-__all__ = ["optimal_load", "OptimalLoadResult", "load_gain_curve"]
+__all__ = ["optimal_load", "OptimalLoadResult", "load_gain_curve", "check_u_max",
+           "U_MAX_FACTOR"]
 
 _DEGREE = 3
+
+#: The largest accepted ``u_max``, in units of the largest push of the power stroke
+#: (:func:`check_u_max`). Far below it the gain has levelled off (the force already
+#: brakes in effect as an impulse at the dead centres); above it the scaled control
+#: ``u / u_max`` that holds the stroke is too small for the NLP's tolerance, and the
+#: power found drifts or IPOPT fails.
+U_MAX_FACTOR = 1e4
+
+
+def check_u_max(p: EngineParams, u_max, x_l: float | None = None, key: str = "u_max") -> float:
+    """``u_max`` as a float, after checking it: finite, ``> 0`` and not above
+    ``U_MAX_FACTOR`` times the largest push of the power stroke.
+
+    That push is the combustion side's force at ``x_L`` just after the heat
+    release, ``A p_c(x_L) + q_in (n - 1) / (x_m + x_L)`` (both terms fall along
+    the stroke). The check runs on the parameters alone, before anything is
+    solved.
+
+    Parameters
+    ----------
+    p : EngineParams
+    u_max : float
+        Bound of the generator force, N.
+    x_l : float, optional
+        Left turning point, m (default ``-x_s``).
+    key : str
+        The name the error gives (e.g. ``"gains"`` for a point of a gain curve).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    ParameterError
+        Naming ``key``, the value and the rule; or ``x_l`` outside the heads.
+    """
+    from .cycle_solvers import _check_x
+    if isinstance(u_max, bool) or not isinstance(u_max, numbers.Real) or \
+            not math.isfinite(u_max) or u_max <= 0:
+        raise ParameterError(key, u_max, "must be a finite number > 0 (N)")
+    x_l = _check_x("x_l", -p.x_s if x_l is None else x_l, p)
+    push = float(model.area(p) * model.pressure_left(p, x_l) + model.heat_cycle(p, x_l, x_l))
+    bound = U_MAX_FACTOR * push
+    if u_max > bound:
+        raise ParameterError(key, u_max, f"must be <= {bound:.6g} N, {U_MAX_FACTOR:g} times the "
+                             f"power stroke's largest push A p_c(x_L) + q_in (n - 1) / (x_m + "
+                             f"x_L) = {push:.6g} N at x_L = {x_l:g} m: a larger bound hardly changes "
+                             "the gain (the braking is in effect an impulse already), and the "
+                             "scaled force u / u_max falls below the collocation NLP's "
+                             "resolution")
+    return float(u_max)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -268,13 +323,12 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
     Raises
     ------
     ParameterError
-        On ``u_max <= 0``, bad targets, or an odd/too small ``n_intervals``.
+        On a ``u_max`` that :func:`check_u_max` refuses (``<= 0``, or too large
+        for the problem's scaling), bad targets, or an odd/too small ``n_intervals``.
     """
     from .cycle_solvers import _check_x, solve_cycle
     t0 = time.perf_counter()
-    if isinstance(u_max, bool) or not isinstance(u_max, numbers.Real) or \
-            not math.isfinite(u_max) or u_max <= 0:
-        raise ParameterError("u_max", u_max, "must be a finite number > 0 (N)")
+    u_max = check_u_max(p, u_max, x_l)
     if isinstance(n_intervals, bool) or not isinstance(n_intervals, numbers.Integral) or \
             n_intervals < 8 or n_intervals % 4:
         # two segments a stroke, on this mesh and on the halved one of the error estimate
@@ -309,6 +363,10 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
         except RuntimeError as exc:
             cause = Cause.SOLVER_FAILURE
             line = str(exc).strip().splitlines()[-1] if str(exc).strip() else type(exc).__name__
+            # Opti.solve raises on failure and names IPOPT's status only in its message
+            status = re.search(r"return_status is '(\w*)'", str(exc))
+            if status:
+                cause, line = ipopt_status(status.group(1))
             message = (f"not converged ({cause.value}): IPOPT did not solve the collocation "
                        f"NLP ({line}); u_max = {u_max:g} N may be too small to stop the piston "
                        "at the targets (raise u_max), or try other n_intervals")
