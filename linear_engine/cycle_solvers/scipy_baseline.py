@@ -14,7 +14,8 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
 from ..cycle import CycleFailure, CycleIterate, _check_damping
-from ..params import EngineParams, kick_head, kick_index
+from ..limits import HEAD_GAP
+from ..params import EngineParams, ParameterError, kick_head, kick_index
 from ..results import Cause
 from .base import CycleOutcome, CycleProblem
 
@@ -22,7 +23,11 @@ RTOL, ATOL = 1e-12, 1e-15
 
 
 class _Failed(Exception):
-    pass
+    """A cycle of the baseline that cannot be completed, with its cause (None: unknown)."""
+
+    def __init__(self, reason: str, cause: Cause | None = None):
+        super().__init__(reason)
+        self.cause = cause
 
 
 def _forces(p: EngineParams, lam: float, x_l: float):
@@ -44,46 +49,76 @@ def _forces(p: EngineParams, lam: float, x_l: float):
     return power, back
 
 
-def _turn(rhs, x0: float, direction: float, t_span: float) -> tuple[float, float]:
+def _turn(rhs, x0: float, direction: float, t_span: float, x_head: float) -> tuple[float, float]:
+    """The turning point and time of a stroke from rest at ``x0``; a stroke that passes
+    ``x_head`` (``HEAD_GAP`` short of its head) is stopped there: nearer the head
+    DOP853's steps shrink without end."""
     ev = lambda t, y: y[1]
     ev.terminal, ev.direction = True, -direction
+    head = lambda t, y: y[0] - x_head
+    head.terminal, head.direction = True, direction
     r = solve_ivp(rhs, (0.0, t_span), [x0, 0.0], method="DOP853", rtol=RTOL, atol=ATOL,
-                  events=ev)
+                  events=[ev, head])
+    if r.status == 1 and len(r.t_events[1]):
+        raise _Failed(f"the {'power' if direction > 0 else 'return'} stroke runs into the "
+                      + ("kickback head (closer than HEAD_GAP x_mr)" if direction > 0 else
+                         "left head (closer than HEAD_GAP x_m)"), Cause.INTO_HEAD)
     if r.status != 1 or not len(r.t_events[0]):
         raise _Failed(f"no turning point within {t_span} s ({r.message})")
     return float(r.y_events[0][0][0]), float(r.t_events[0][0])
 
 
 def cycle(p: EngineParams, lam: float, x_l: float) -> tuple[float, float]:
-    """``(x_R, x_L')`` of one cycle from rest at ``x_l``."""
+    """``(x_R, x_L')`` of one cycle from rest at ``x_l``; ``_Failed`` (with its cause)
+    where it sticks, runs into a head or has no turning point."""
+    x_head_l, x_head_r = -p.x_m * (1 - HEAD_GAP), kick_head(p) * (1 - HEAD_GAP)
+    if not x_head_l < x_l < x_head_r:
+        raise _Failed(f"x_L = {x_l!r} m lies closer than HEAD_GAP x_m to a head",
+                      Cause.INTO_HEAD)
     power, back = _forces(p, lam, x_l)
     if power(0, [x_l, 0.0])[1] <= 0:
-        raise _Failed("no power stroke")
+        raise _Failed("no power stroke", Cause.STICKS)
     span = 1e3 * math.sqrt(p.m_s * p.x_m / (p.area * p.p_r))
     # an overdamped stroke creeps for minutes of DOP853 steps: refuse it first
     _check_damping(lambda x: power(0, [x, 0.0])[1] * p.m_s, p, x_l, kick_head(p), "power")
-    x_r, _ = _turn(power, x_l, 1.0, span)
+    x_r, _ = _turn(power, x_l, 1.0, span, x_head_r)
     if back(0, [x_r, 0.0])[1] >= 0:
-        raise _Failed("sticks at x_R")
+        raise _Failed("sticks at x_R", Cause.STICKS)
     _check_damping(lambda x: back(0, [x, 0.0])[1] * p.m_s, p, x_r, -p.x_m, "return")
-    x_next, _ = _turn(back, x_r, -1.0, span)
+    x_next, _ = _turn(back, x_r, -1.0, span, x_head_l)
     return x_r, x_next
 
 
 def _solve(fun, u0, prob):
-    calls = [0]
+    """``root`` on ``fun``; a failed cycle gives a large residual. Returns the solution
+    and the last failure, ``(reason, cause)`` or None."""
+    last = [None]
 
     def counted(u):
-        calls[0] += 1
         prob.n_sim += 1
         try:
             return fun(u)
-        except (_Failed, CycleFailure, ValueError, ZeroDivisionError, OverflowError) as exc:
-            counted.last = str(exc)
-            return np.full(len(u0), 1e3)       # hybr backs off from a failed point
-    counted.last = None
+        except (_Failed, CycleFailure) as exc:
+            last[0] = (str(exc), exc.cause)
+        except ParameterError as exc:           # a trial value that breaks a key's rule
+            last[0] = (f"a trial point is invalid: {exc}", Cause.FREE_KEY_OUT_OF_BOUNDS
+                       if prob.free is not None and exc.key == prob.free else None)
+        except (ValueError, ZeroDivisionError, OverflowError) as exc:
+            last[0] = (str(exc), None)
+        return np.full(len(u0), 1e3)            # hybr backs off from a failed point
     sol = root(counted, u0, method="hybr", options={"xtol": 1e-13})
-    return sol, counted.last
+    return sol, last[0]
+
+
+def _failure(sol, last) -> tuple[str | None, Cause | None]:
+    """The method's own reason and cause for an unsuccessful ``root`` (the dispatcher's
+    diagnosis may decide otherwise)."""
+    if sol.success:
+        return None, None
+    reason = f"scipy.optimize.root: {' '.join(sol.message.split())}"
+    if last is None:
+        return reason, Cause.SOLVER_FAILURE
+    return f"{reason} (last failed cycle: {last[0]})", last[1] or Cause.SOLVER_FAILURE
 
 
 def design(prob: CycleProblem, lam0: float, start: float) -> CycleOutcome:
@@ -96,15 +131,17 @@ def design(prob: CycleProblem, lam0: float, start: float) -> CycleOutcome:
         return np.array([x_r - prob.x_r, x_n - prob.x_l]) / prob.p.x_s
 
     def fun_checked(u):
-        if u[0] * lam0 <= 0 or u[1] * start < 0:
-            raise _Failed("an unknown left its bounds")
+        # hybr has no bounds: a trial beyond one is a failed cycle, which it backs off from
+        if u[1] * start < 0:
+            raise _Failed(f"{prob.free} = {u[1] * start:.6g} left its bound 0",
+                          Cause.FREE_KEY_OUT_OF_BOUNDS)
+        if u[0] * lam0 <= 0:
+            raise _Failed(f"lam = {u[0] * lam0:.6g} left its bound 0", Cause.NO_PERIODIC_ORBIT)
         return fun(u)
     sol, last = _solve(fun_checked, np.array([1.0, 1.0]), prob)
     lam, k = float(sol.x[0] * lam0), float(sol.x[1] * start)
-    failure = None if sol.success else f"scipy.optimize.root: {' '.join(sol.message.split())}" + \
-        (f" (last failed cycle: {last})" if last else "")
-    return CycleOutcome(lam, k, prob.x_l, int(sol.nfev), hist, failure,
-                        None if sol.success else Cause.SOLVER_FAILURE,
+    failure, cause = _failure(sol, last)
+    return CycleOutcome(lam, k, prob.x_l, int(sol.nfev), hist, failure, cause,
                         info={"nfev": int(sol.nfev), "status": int(sol.status)})
 
 
@@ -118,7 +155,6 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float) -> CycleOutcome
         hist.append(CycleIterate(float(lam), None, float(x), x_r, x_n))
         return np.array([(x_n - x) / s])
     sol, last = _solve(fun, np.array([x_l0 / s]), prob)
-    failure = None if sol.success else f"scipy.optimize.root: {' '.join(sol.message.split())}"
-    return CycleOutcome(lam, None, float(sol.x[0] * s), int(sol.nfev), hist, failure,
-                        None if sol.success else Cause.SOLVER_FAILURE,
+    failure, cause = _failure(sol, last)
+    return CycleOutcome(lam, None, float(sol.x[0] * s), int(sol.nfev), hist, failure, cause,
                         info={"nfev": int(sol.nfev), "status": int(sol.status)})
