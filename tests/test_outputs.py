@@ -153,7 +153,7 @@ def test_reproduce_python_api_returns_the_numbers(tmp_path):
 # -- simulate --plot and compare --plot -----------------------------------------------------
 @pytest.mark.parametrize("fmt", ["png", "svg", "pdf"])
 def test_simulate_plot_formats(capsys, tmp_path, fmt):
-    target = tmp_path / "new" / "stroke"
+    target = tmp_path / "stroke"          # (a missing folder is refused: test_cli_basics)
     code, out, err = run(capsys, "simulate", "--lam", "1.04", "--plot", target, "--format", fmt,
                          "--json")
     assert code == 0 and err == ""
