@@ -114,8 +114,9 @@ WRONG = 10 * TOL
 #: as a failure with the cause ``timeout`` (``LINEAR_ENGINE_CYCLE_FUZZ_TIMEOUT``; 0: no
 #: limit). Typical calls take 0.02-2 s; a march of 5000 cycles (its limit) about 50 s.
 TIME_LIMIT = float(os.environ.get("LINEAR_ENGINE_CYCLE_FUZZ_TIMEOUT", "10"))
-#: The CI slice's limit (a stopped call fails the slice anyway: no need to wait longer).
-CI_TIME_LIMIT = 10.0
+#: The CI slice's limit: only a hang, never a slow machine, may fail the slice (a
+#: collocation design that takes about 1 s alone passed 10 s beside another test run).
+CI_TIME_LIMIT = 120.0
 DESIGN_METHODS = tuple(le.CYCLE_METHODS)
 OP_METHODS = tuple(le.OPERATING_METHODS)
 SLOW = ("collocation", "scipy")
