@@ -294,15 +294,20 @@ def test_fewer_sensitivity_directions_same_numbers():
 
 
 def test_operating_points_several_fixed_points():
-    """Newton from -x_s runs to the left head (no fixed point that way: the drift keeps
-    its sign); from -0.018 m it finds the stable point the march reaches from -x_s."""
+    """Newton from -x_s runs to the left head (the map expands there: mu > 1, and the
+    drift keeps its sign down to the head); the dispatcher then starts it again where the
+    engine started at -x_s settles, and it finds the stable point the march reaches from
+    -x_s, as Newton from -0.018 m does directly."""
     p = EQ3.replace(f_f=50.0, c_e=60.0)
-    bad = le.operating_point(p, 1.1)
-    assert not bad.converged and bad.cause == Cause.INTO_HEAD.value
+    assert le.simulate_cycle(p, 1.1, -p.x_s).mu > 1
+    again = le.operating_point(p, 1.1, tol=1e-13)
+    assert again.converged and again.info["restart"]["cycles"] >= 1
+    assert "from x_l0 = -0.0225 m newton failed (stroke_into_head)" in again.message
     n = le.operating_point(p, 1.1, x_l0=-0.018, tol=1e-13)
     m = le.operating_point(p, 1.1, method="march", tol=1e-13, progress=False)
-    assert n.converged and m.converged and n.stable
+    assert n.converged and m.converged and n.stable and "restart" not in n.info
     assert abs(n.x_l - m.x_l) <= 4e-13 / (1 - n.mu)
+    assert abs(again.x_l - m.x_l) <= 4e-13 / (1 - n.mu)
     x_r, x_n, *_ = ref_cycle(p, 1.1, n.x_l)
     assert abs(x_n - n.x_l) <= 1e-11 and abs(x_r - n.x_r) <= 1e-11
     check_invariant(p, n)

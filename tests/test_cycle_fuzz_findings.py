@@ -84,3 +84,63 @@ def test_design_newton_still_reports_a_load_that_would_have_to_be_negative():
     p = EQ3.replace(f_f=400.0)
     r = le.solve_cycle(p, "c_e", method="newton", tol=TOL)
     assert not r.converged and r.cause == "free_key_out_of_bounds", r.message
+
+
+# -- what the cycle's fuzz campaign found (tests/test_fuzz_cycle.py, operating points) ------
+# A start near the left head where the return map expands (mu > 1): the drift is positive
+# from the head to the stable point at +7.7 mm and largest in between, so Newton's step
+# points at the head; ipopt and scipy converged to the head's pseudo-root or ran for
+# minutes there, shooting's CVODES failed. The dispatcher now settles the start.
+EXPANDING = EQ3.replace(q_in=27.828575994549976, m_s=1.632419216323597,
+                        p_r_at=0.006643767851188289, f_f=49.16471945673118, c_e=68.4804507899415)
+EXPANDING_LAM, EXPANDING_X0 = 0.8843535726704104, -0.01930297767174776
+
+
+@pytest.mark.parametrize("method", ("newton", "ipopt", "shooting", "scipy"))
+def test_operating_point_from_a_start_where_the_map_expands(method):
+    assert le.simulate_cycle(EXPANDING, EXPANDING_LAM, EXPANDING_X0).mu > 1
+    r = le.operating_point(EXPANDING, EXPANDING_LAM, x_l0=EXPANDING_X0, method=method, tol=TOL)
+    assert r.converged and r.stable, r.message
+    assert r.info["restart"]["cycles"] >= 1 and "cycles of the engine" in r.message
+    _periodic_by_reference(EXPANDING, r)
+    m = le.operating_point(EXPANDING, EXPANDING_LAM, x_l0=EXPANDING_X0, method="march",
+                           tol=TOL, progress=False)
+    assert m.converged and abs(m.x_l - r.x_l) <= 2 * TOL / (1 - r.mu)
+
+
+def test_settle_stops_near_the_stable_point():
+    from linear_engine.cycle_solvers.base import CycleProblem
+    from linear_engine.stroke import SimOptions
+    prob = CycleProblem(EXPANDING, None, EXPANDING_X0, float("nan"), TOL, SimOptions())
+    x, cycles, failed = march.settle(prob, EXPANDING_LAM, EXPANDING_X0, [])
+    n = le.operating_point(EXPANDING, EXPANDING_LAM, x_l0=0.007, tol=TOL)
+    assert failed is None and 1 < cycles < march.SETTLE_CYCLES
+    # its drift fell to a hundredth of the largest: about that of the distance it covered
+    assert abs(x - n.x_l) <= 0.05 * abs(EXPANDING_X0 - n.x_l)
+
+
+def test_march_crosses_a_stretch_where_the_drift_grows_with_one_sign():
+    # From -29.6 mm the drift grows for 13 cycles (mu > 1 there) on the way to the stable
+    # point at -21.0 mm (mu = 0.959); the old march declared it unstable after 12.
+    p = BDC.replace(q_in=16.52019365390015, m_s=5.7128970356657085, f_f=40.12879308842157,
+                    c_e=8.046455565026925, c_f=4.749171485083527, x_mr=0.034785532942474)
+    r = le.operating_point(p, 1.24149636357712, x_l0=-0.029556716427303772, method="march",
+                           tol=TOL, progress=False)
+    assert r.converged and 0.95 < r.mu < 0.97, r.message
+    assert max(abs(d) for d in r.info["drifts"][:20]) > abs(r.info["drifts"][0])
+    _periodic_by_reference(p, r)
+
+
+@pytest.mark.parametrize("method", le.OPERATING_METHODS)
+def test_operating_point_of_an_engine_that_creeps_into_the_heads(method):
+    # The engine started at -16.0 mm creeps towards both heads (x_L -> -x_m, x_R -> x_mr)
+    # and strikes the kickback head at cycle 27; Newton, ipopt and scipy crept along the
+    # edge with halved steps for minutes, shooting said solver_failure.
+    p = EQ3.replace(q_in=33.37040494484782, m_s=5.693136516763321,
+                    p_r_at=0.0018989339518202426, c_e=21.492585575407375,
+                    n_r=1.1103136220048322)
+    kw = {"progress": False} if method == "march" else {}
+    r = le.operating_point(p, 1.0464218842613602, x_l0=-0.01601687889954244, method=method,
+                           tol=TOL, **kw)
+    assert not r.converged and r.cause == "stroke_into_head", r.message
+    assert "kickback head" in r.message and "cycle 27" in r.message

@@ -289,6 +289,10 @@ def _finish_steps(prob: CycleProblem, method: str, problem: str, out: CycleOutco
         cause = Cause.CONVERGED
         message = ("converged: |x_R - x_R_target| and |x_L' - x_L| <= tol" if problem == "design"
                    else "converged: |x_L' - x_L| <= tol") + " (checked by simulating the cycle)"
+        if "restart" in info:
+            rs = info["restart"]
+            message += (f"; found from x_L = {rs['x_l']:.9g} m, where {rs['cycles']} cycles of "
+                        f"the engine started at x_l0 lead ({rs['first']})")
         if run is not None and not abs(run.mu) < 1:
             message += f"; this operating point is unstable (|mu| = {abs(run.mu):.4g} >= 1)"
     else:
@@ -387,6 +391,39 @@ def _diagnose(prob: CycleProblem, problem: str, method: str, out: CycleOutcome, 
         return ref.cause, (ref.failure if method == "newton" else
                            f"on the reference path (Newton from the same start): {ref.failure}")
     return None
+
+
+def _settle_and_restart(prob: CycleProblem, mod, method: str, lam: float, x_l0: float,
+                        out: CycleOutcome, method_options: dict) -> CycleOutcome:
+    """An operating point that ``method`` did not find from ``x_l0``: from where the engine
+    started at ``x_l0`` settles to (:func:`march.settle`), the method once more.
+
+    From a start near the left head the return map often expands (``mu > 1``: Newton's
+    step points at the head, where the drift shrinks with the stroke) while the stable
+    point the engine reaches lies to the right. The answer found from the settled start
+    carries ``info["restart"]``; where the settling cycles fail (the engine started at
+    ``x_l0`` strikes a head or sticks) that is the cause.
+    """
+    from . import march
+    first = f"from x_l0 = {x_l0:.9g} m {method} failed" \
+        + (f" ({out.cause.value})" if out.cause else "") + f": {out.failure}"
+    history = list(out.history)
+    prob.edge.clear()               # the settling cycles and the new search start afresh
+    x, cycles, failed = march.settle(prob, lam, x_l0, history)
+    prob.edge.clear()
+    if failed is not None:
+        return dataclasses.replace(failed, history=history, iterations=out.iterations,
+                                   failure=f"{failed.failure} ({first})", info=out.info)
+    again = mod.operating_point(prob, lam, x, **method_options)
+    restart = {"x_l": x, "cycles": cycles, "first": first}
+    if again.failure is None:
+        return dataclasses.replace(again, history=history + again.history,
+                                   iterations=out.iterations + again.iterations,
+                                   info={**again.info, "restart": restart})
+    return dataclasses.replace(
+        again, history=history + again.history, iterations=out.iterations + again.iterations,
+        failure=f"{again.failure} (started again at x_L = {x:.9g} m, where {cycles} cycles of "
+        f"the engine started at x_l0 lead; {first})", info={**again.info, "restart": restart})
 
 
 def _power_work(p: EngineParams, lam: float, x_l: float, x: float) -> float:
@@ -592,5 +629,7 @@ def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,
                              "cannot hold, each cycle keeps the heat's work and no x_L repeats")
     prob = CycleProblem(p, None, x_l0, math.nan, float(tol), options or SimOptions())
     out = mod.operating_point(prob, float(lam), x_l0, **method_options)
+    if out.failure is not None and method != "march":
+        out = _settle_and_restart(prob, mod, method, float(lam), x_l0, out, method_options)
     out.info.setdefault("x_l0", x_l0)
     return _finish(prob, method, "operating_point", out, t0, float(lam), None, None)

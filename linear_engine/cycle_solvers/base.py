@@ -12,6 +12,17 @@ from ..params import EngineParams, ParameterError
 from ..results import Cause
 from ..stroke import SimOptions
 
+#: An operating point's ``x_L`` this close to the left head (in units of ``x_m``) is a
+#: head strike: there the drift shrinks only because the stroke does (a pseudo-root every
+#: method would converge to), and the cycles take ever more steps.
+NEAR_HEAD = 1e-4
+#: The causes of a failed cycle that mark the edge of the region where the cycle exists.
+EDGE_CAUSES = frozenset((Cause.INTO_HEAD, Cause.STICKS, Cause.OVERDAMPED))
+#: An operating point's search whose trial cycles failed this often at that edge is
+#: creeping along it (each step halved until it no longer crosses, ever closer and ever
+#: slower near a head): further trials fail at once, with the last edge failure.
+MAX_EDGE_FAILURES = 4
+
 
 @dataclasses.dataclass
 class CycleProblem:
@@ -40,6 +51,16 @@ class CycleProblem:
     n_sim: int = 0
     t_guess: tuple | None = None
     lam: float = math.nan       # the operating point's lam (for methods that need it)
+    edge: list = dataclasses.field(default_factory=list)   # the edge failures so far
+
+    def at_edge(self) -> CycleFailure | None:
+        """The failure every further trial of an operating point's search reports once
+        ``MAX_EDGE_FAILURES`` of its cycles failed at the edge (EDGE_CAUSES), else None."""
+        if self.free is not None or len(self.edge) < MAX_EDGE_FAILURES:
+            return None
+        last = self.edge[-1]
+        return CycleFailure(last.cause, f"{len(self.edge)} trial cycles failed at the edge "
+                            f"of the region where the cycle exists, the last: {last.reason}")
 
     def params(self, value: float | None) -> EngineParams:
         """``p`` with the free key set to ``value`` (validated)."""
@@ -93,10 +114,16 @@ def try_run(prob: CycleProblem, *args, **kw) -> tuple[CycleRun | None, CycleFail
 
 
 def try_steps(prob: CycleProblem, *args, **kw):
-    """:func:`try_run` as a generator of integration requests."""
+    """:func:`try_run` as a generator of integration requests; an operating point's
+    search at the edge (:meth:`CycleProblem.at_edge`) fails without integrating."""
+    edge = prob.at_edge()
+    if edge is not None:
+        return None, edge
     try:
         return (yield from prob.steps(*args, **kw)), None
     except CycleFailure as exc:
+        if exc.cause in EDGE_CAUSES:
+            prob.edge.append(exc)
         return None, exc
     except ParameterError as exc:       # a trial value that breaks a key's rule
         return None, CycleFailure(Cause.FREE_KEY_OUT_OF_BOUNDS, f"a trial point is invalid: {exc}")

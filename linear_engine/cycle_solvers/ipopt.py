@@ -19,7 +19,7 @@ import numpy as np
 
 from ..results import Cause
 from ..statuses import IPOPT_SUCCESS, ipopt_status
-from .base import Callback, CycleOutcome, CycleProblem, cycle_function, record, try_run
+from .base import NEAR_HEAD, Callback, CycleOutcome, CycleProblem, cycle_function, record, try_run
 
 
 def _solver(prob: CycleProblem, g, x, max_iter: int):
@@ -95,7 +95,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     g_fun = Callback("return_map", drift, 1, 1, jac=slope)
     x = ca.MX.sym("x")
     solver = _solver(prob, g_fun(x), x, max_iter)
-    sol = solver(x0=x_l0 / p.x_m, lbx=-1.0 + 1e-6, ubx=1.0, lbg=0.0, ubg=0.0)
+    sol = solver(x0=x_l0 / p.x_m, lbx=-1.0 + NEAR_HEAD, ubx=1.0, lbg=0.0, ubg=0.0)
     iters, failure, status_cause = _status(solver)
     x_l = float(sol["x"]) * p.x_m
     cause = None

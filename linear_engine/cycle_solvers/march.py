@@ -13,7 +13,16 @@ fraction of ``tol`` (:data:`STOP_FRACTION`); where it stops
 falling before that (the drift has reached the integrator's noise) it ends at
 its smallest drift and says so, with ``mu`` and the distance
 ``|d| / (1 - mu)`` it implies, for the dispatcher's re-check to judge.
-Integrates without sensitivities; a progress bar (tqdm) shows on a terminal.
+A march is declared unstable only where its drifts alternate in sign while they
+grow: a fixed point then lies between every two iterates and repels them. A
+drift that grows with one sign is the march crossing a stretch where the return
+map expands (``mu > 1`` there, between a start near the left head and a stable
+point farther right): it goes on. Integrates without sensitivities; a progress
+bar (tqdm) shows on a terminal.
+
+:func:`settle` is the dispatcher's start for the other methods: the cycles an
+engine started at ``x_l0`` runs until its drift has fallen well below the
+largest it had (docs/cycle.md, "Operating points").
 """
 from __future__ import annotations
 
@@ -24,8 +33,12 @@ from tqdm import tqdm
 from ..results import Cause
 from .base import CycleOutcome, CycleProblem, record, try_run
 
-#: Successive growing drifts after which the march is declared unstable.
+#: Successive growing drifts of alternating sign after which the march is declared unstable.
 _GROWING = 12
+#: :func:`settle` stops once the drift has fallen to this fraction of the largest it had
+#: and the travel it still predicts to this fraction of the left head's distance, or after
+#: SETTLE_CYCLES cycles.
+SETTLE_FRACTION, SETTLE_CYCLES = 0.01, 200
 #: The drift at which the march stops, as a fraction of tol: the margin that a fresh
 #: integration's noise on the drift needs.
 STOP_FRACTION = 0.5
@@ -55,6 +68,41 @@ def _smoothed(drifts: list, mu: float) -> float:
     out; where it is small, the last drift alone."""
     w = 1 if not abs(mu) < 1 else min(_WINDOW, max(1, round(1 / (1 - abs(mu)))), len(drifts))
     return sum(abs(d) for d in drifts[-w:]) / w
+
+
+def _repelled(drifts: list) -> bool:
+    """Whether the last drift grew from the one before and has the other sign."""
+    return len(drifts) > 1 and abs(drifts[-1]) > abs(drifts[-2]) \
+        and drifts[-1] * drifts[-2] < 0
+
+
+def settle(prob: CycleProblem, lam: float, x_l0: float, history: list):
+    """March from ``x_l0`` until the drift has fallen to ``SETTLE_FRACTION`` of the
+    largest it had and the travel it predicts to that fraction of the distance to the
+    left head (at most ``SETTLE_CYCLES`` cycles): the engine started at ``x_l0`` is then
+    near a stable operating point, not creeping into the head.
+
+    Returns ``(x, cycles, failure)``: the dead centre ``x_L'`` the last cycle ended at
+    and, where a cycle failed, the outcome that says so (``x`` then that cycle's start).
+    """
+    x, drifts = x_l0, []
+    for n in range(1, SETTLE_CYCLES + 1):
+        run, err = try_run(prob, lam, None, x)
+        record(history, lam, None, run, x)
+        if err:
+            return x, n, CycleOutcome(lam, None, x, n, history, f"cycle {n} of the engine "
+                                      f"started at x_l0 = {x_l0:.9g} m failed: {err.reason}",
+                                      err.cause)
+        drifts.append(run.x_l_next - x)
+        x = run.x_l_next
+        ratio = abs(drifts[-1] / drifts[-2]) if n > 1 and drifts[-2] else math.inf
+        # the travel still ahead, |d| r / (1 - r) while the drift falls by r a cycle, is
+        # small against the left head's distance: not an engine creeping into the head
+        ahead = abs(drifts[-1]) * ratio / (1 - ratio) if ratio < 1 else math.inf
+        if abs(drifts[-1]) <= SETTLE_FRACTION * max(abs(d) for d in drifts) \
+                and ahead <= SETTLE_FRACTION * (x + prob.p.x_m):
+            return x, n, None
+    return x, SETTLE_CYCLES, None
 
 
 def operating_point(prob: CycleProblem, lam: float, x_l0: float,
@@ -108,12 +156,13 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                     f"smaller in the {n - best[2]} cycles since), the integrator's noise on it: "
                     f"{where}, and tol = {prob.tol:g} m is not resolved by marching",
                     Cause.TOL_NOT_RESOLVABLE, info=info)
-            growing = growing + 1 if len(drifts) > 1 and abs(d) > abs(drifts[-2]) else 0
+            growing = growing + 1 if _repelled(drifts) else 0
             if growing >= _GROWING:
                 return CycleOutcome(lam, None, x, n, history,
-                                    f"the drift grew for {growing} cycles in a row: the march "
-                                    "moves away (an unstable operating point, or none near "
-                                    "the start)", Cause.UNSTABLE, info=info)
+                                    f"the drift grew for {growing} cycles in a row, changing "
+                                    "its sign every cycle: the march swings away from the "
+                                    "operating point between its iterates (unstable, mu < -1)",
+                                    Cause.UNSTABLE, info=info)
     finally:
         bar.close()
     return CycleOutcome(lam, None, x, max_cycles, history,

@@ -18,14 +18,12 @@ import numpy as np
 
 from ..results import Cause
 from ..cycle import run_steps
-from .base import CycleOutcome, CycleProblem, max_abs, record, try_run, try_steps
+from .base import NEAR_HEAD, CycleOutcome, CycleProblem, max_abs, record, try_run, try_steps
 
 #: Halvings of a step before the line search gives up.
 _MAX_HALVINGS = 10
 #: Successive steps cut short by a bound before the root is declared outside it.
 _MAX_AT_BOUND = 4
-#: An operating-point iterate this close to the left head (in units of x_m) ends the search.
-_NEAR_HEAD = 1e-4
 #: A residual within tol but above this fraction of it takes one more (unevaluated) Newton
 #: step, free with the Jacobian at hand: the re-check integrates the cycle with other steps
 #: and can put a residual that close to tol just over it.
@@ -196,10 +194,10 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                                 Cause.TOL_NOT_RESOLVABLE if abs(g) <= 1e-9 else Cause.DIVERGED)
         _, x, run, t = best
         prev = abs(g) if t == 1.0 else math.nan      # as in the design's loop
-        if x + p.x_m < _NEAR_HEAD * p.x_m:
+        if x + p.x_m < NEAR_HEAD * p.x_m:
             # the drift shrinks only because the stroke does: no fixed point on this side
             return CycleOutcome(lam, None, x, it, history, "Newton runs into the left head "
-                                f"(x_L = {x:.9g} m, within {_NEAR_HEAD:g} x_m of -x_m): the drift "
+                                f"(x_L = {x:.9g} m, within {NEAR_HEAD:g} x_m of -x_m): the drift "
                                 "keeps its sign down to the head, so no operating point lies "
                                 "that way; start nearer x_R (x_l0)", Cause.INTO_HEAD)
     return CycleOutcome(lam, None, x, max_iter, history,

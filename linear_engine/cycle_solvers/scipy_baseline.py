@@ -17,7 +17,7 @@ from ..cycle import CycleFailure, CycleIterate, _check_damping
 from ..limits import HEAD_GAP
 from ..params import EngineParams, ParameterError, kick_head, kick_index
 from ..results import Cause
-from .base import CycleOutcome, CycleProblem
+from .base import EDGE_CAUSES, MAX_EDGE_FAILURES, NEAR_HEAD, CycleOutcome, CycleProblem
 
 RTOL, ATOL = 1e-12, 1e-15
 
@@ -92,14 +92,19 @@ def cycle(p: EngineParams, lam: float, x_l: float) -> tuple[float, float]:
 def _solve(fun, u0, prob):
     """``root`` on ``fun``; a failed cycle gives a large residual. Returns the solution
     and the last failure, ``(reason, cause)`` or None."""
-    last = [None]
+    last, edge = [None], []
 
     def counted(u):
+        if prob.free is None and len(edge) >= MAX_EDGE_FAILURES:
+            # (as base.CycleProblem.at_edge): an operating point's search along the edge
+            return np.full(len(u0), 1e3)
         prob.n_sim += 1
         try:
             return fun(u)
         except (_Failed, CycleFailure) as exc:
             last[0] = (str(exc), exc.cause)
+            if exc.cause in EDGE_CAUSES:
+                edge.append(exc)
         except ParameterError as exc:           # a trial value that breaks a key's rule
             last[0] = (f"a trial point is invalid: {exc}", Cause.FREE_KEY_OUT_OF_BOUNDS
                        if prob.free is not None and exc.key == prob.free else None)
@@ -151,6 +156,10 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float) -> CycleOutcome
 
     def fun(u):
         x = u[0] * s
+        if x <= -s * (1 - NEAR_HEAD):
+            # hybr has no bounds: a trial at the head is a failed cycle, which it backs off from
+            raise _Failed(f"x_L = {x:.9g} m lies within {NEAR_HEAD:g} x_m of the left head",
+                          Cause.INTO_HEAD)
         x_r, x_n = cycle(prob.p, lam, x)
         hist.append(CycleIterate(float(lam), None, float(x), x_r, x_n))
         return np.array([(x_n - x) / s])

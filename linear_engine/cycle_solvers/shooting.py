@@ -37,7 +37,7 @@ import numpy as np
 from ..cycle import CycleIterate, _integrators
 from ..results import Cause
 from ..statuses import rootfinder_status
-from .base import CycleOutcome, CycleProblem, start_cycle, try_run
+from .base import NEAR_HEAD, CycleOutcome, CycleProblem, start_cycle, try_run
 
 _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no directions)
 #: The segments' integrator tolerances relative to the options' (see the module's docstring).
@@ -142,9 +142,12 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
         return CycleOutcome(lam, None, x_l0, iters, history, failure, cause)
     x_l, x_r = float(u[0]), float(u[1])
     history.append(CycleIterate(lam, None, x_l, x_r, math.nan))
-    if not -prob.p.x_m < x_l < x_r:
+    if not -prob.p.x_m * (1 - NEAR_HEAD) < x_l < x_r:
+        at_head = -prob.p.x_m < x_l < x_r
         return CycleOutcome(lam, None, x_l0, iters, history, failure or
-                            f"the root x_L = {x_l:.6g} m lies outside (-x_m, x_R)",
-                            Cause.NO_PERIODIC_ORBIT)
+                            (f"the root x_L = {x_l:.6g} m lies within {NEAR_HEAD:g} x_m of the "
+                             "left head (a head strike)" if at_head else
+                             f"the root x_L = {x_l:.6g} m lies outside (-x_m, x_R)"),
+                            Cause.INTO_HEAD if at_head else Cause.NO_PERIODIC_ORBIT)
     return CycleOutcome(lam, None, x_l, iters, history, failure, cause,
                         info={"T_1": float(u[2]), "T_2": float(u[3])})
