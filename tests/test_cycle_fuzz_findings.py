@@ -144,3 +144,18 @@ def test_operating_point_of_an_engine_that_creeps_into_the_heads(method):
                            tol=TOL, **kw)
     assert not r.converged and r.cause == "stroke_into_head", r.message
     assert "kickback head" in r.message and "cycle 27" in r.message
+
+
+def test_shooting_operating_point_refuses_a_root_of_segments_past_a_turning_point():
+    # From -19.5 mm the rootfinder converged to segments whose return stroke runs through
+    # its turning point and ends at rest at the next one (T_2 = 0.030 s, the cycle's
+    # return stroke 0.015 s); it was reported as a residual of 1.1 mm. Now the root is
+    # checked against the cycle from its x_L, and the search starts again where the
+    # engine settles.
+    p = EQ3.replace(q_in=9.57101481713799, m_s=0.8851220263644252, f_f=35.34745241812878,
+                    c_e=72.21596661486998, n_r=1.12509421522806)
+    r = le.operating_point(p, 1.0164586163671552, x_l0=-0.019477652996804238,
+                           method="shooting", tol=TOL)
+    assert r.converged, r.message
+    assert "is not the cycle from its x_L" in r.info["restart"]["first"]
+    _periodic_by_reference(p, r)

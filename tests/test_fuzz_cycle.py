@@ -659,12 +659,6 @@ def test_fuzz_cycle_ci_slice_designs(monkeypatch):
     _ci_slice(monkeypatch, N_CI, 0)
 
 
-# Known open defect: on the first 20 operating points the methods fail where the
-# reference finds a stable orbit (newton 3, ipopt 2, shooting 6, scipy 3, march 1), and
-# each point takes about 20 s with every method and the reference. Run it by hand
-# (pytest --runxfail is not needed: remove the skip) until those are fixed.
-@pytest.mark.skip(reason="operating-point targets not met yet (spurious failures on the "
-                         "first 20 points); the thorough campaign reports them")
 @pytest.mark.slow
 def test_fuzz_cycle_ci_slice_operating_points(monkeypatch):
     _ci_slice(monkeypatch, 0, N_CI_OP)

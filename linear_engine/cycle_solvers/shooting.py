@@ -42,6 +42,9 @@ from .base import NEAR_HEAD, CycleOutcome, CycleProblem, start_cycle, try_run
 _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no directions)
 #: The segments' integrator tolerances relative to the options' (see the module's docstring).
 SEGMENT_TIGHTENING = 0.1
+#: An operating point's root whose cycle (integrated with events) turns farther than this
+#: many tol from the root's x_R is a root of other segments (past a turning point).
+_NOT_THIS_CYCLE = 1e3
 
 
 def segment_options(options):
@@ -149,5 +152,19 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                              "left head (a head strike)" if at_head else
                              f"the root x_L = {x_l:.6g} m lies outside (-x_m, x_R)"),
                             Cause.INTO_HEAD if at_head else Cause.NO_PERIODIC_ORBIT)
-    return CycleOutcome(lam, None, x_l, iters, history, failure, cause,
-                        info={"T_1": float(u[2]), "T_2": float(u[3])})
+    info = {"T_1": float(u[2]), "T_2": float(u[3])}
+    if failure is None:
+        # a segment over T_1 may pass its turning point and end at rest at a later one: a
+        # root of G that is not the cycle from x_L, which the cycle's events show
+        run, err = try_run(prob, lam, None, x_l)
+        if err or max(abs(run.x_r - x_r), abs(run.x_l_next - x_l)) > _NOT_THIS_CYCLE * prob.tol:
+            return CycleOutcome(lam, None, x_l0, iters, history,
+                                f"the rootfinder's root (x_L = {x_l:.9g} m, x_R = {x_r:.9g} m, "
+                                f"T_1 = {info['T_1']:.4g} s, T_2 = {info['T_2']:.4g} s) is not "
+                                "the cycle from its x_L, " + (
+                                    f"which fails: {err.reason}" if err else
+                                    f"which turns at x_R = {run.x_r:.9g} m after "
+                                    f"{run.t_power:.4g} s and at x_L' = {run.x_l_next:.9g} m "
+                                    f"after {run.t_return:.4g} s: its segments pass a turning "
+                                    "point"), Cause.SOLVER_FAILURE, info=info)
+    return CycleOutcome(lam, None, x_l, iters, history, failure, cause, info=info)
