@@ -50,28 +50,30 @@ import numpy as np
 
 from .limits import IntegrationError
 from .params import EngineParams, ParameterError, check_int, check_positive
-from .stroke import (SimOptions, SimResult, _integrator, _plan, _stacked, _t_estimates,
-                     _values, simulate)
+from .stroke import (SimOptions, SimResult, param_values, plan_stroke, simulate,
+                     stacked_params, stroke_integrator, t_estimates)
 
-__all__ = ["simulate_many", "solve_many", "MAX_COPIES"]
+__all__ = ["simulate_many", "solve_many", "MAX_COPIES",
+           # for the package's other modules
+           "stack_size", "listed", "per_point", "per_value"]
 
 #: Most strokes in one stacked CVODES system; larger batches are served in
 #: slices of this size.
 MAX_COPIES = 64
 
 
-def _listed(values, key: str) -> list:
+def listed(values, key: str) -> list:
     """``values`` (any iterable) as a list, else a ParameterError naming ``key``."""
     if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
         raise ParameterError(key, values, "must be a sequence (one entry per point)")
     return list(values)
 
 
-def _per_point(p, n: int, key: str) -> list:
+def per_point(p, n: int, key: str) -> list:
     """``p`` for each of ``n`` points: one ``EngineParams`` for all, or a sequence of ``n``."""
     if isinstance(p, EngineParams):
         return [p] * n
-    ps = _listed(p, key)
+    ps = listed(p, key)
     if len(ps) != n:
         raise ParameterError(key, f"{len(ps)} parameter sets",
                              f"must be one EngineParams or one per point ({n})")
@@ -81,18 +83,18 @@ def _per_point(p, n: int, key: str) -> list:
     return ps
 
 
-def _per_value(values, n: int, key: str) -> list:
+def per_value(values, n: int, key: str) -> list:
     """``values`` as a list of ``n`` (None: ``n`` Nones)."""
     if values is None:
         return [None] * n
-    out = _listed(values, key)
+    out = listed(values, key)
     if len(out) != n:
         raise ParameterError(key, f"{len(out)} values", f"must be one per point ({n})")
     return out
 
 
 def _guesses(t_guesses, n: int) -> list:
-    out = _per_value(t_guesses, n, "t_guesses")
+    out = per_value(t_guesses, n, "t_guesses")
     for i, g in enumerate(out):
         if g is not None and (isinstance(g, bool) or not isinstance(g, numbers.Real)):
             raise ParameterError(f"t_guesses[{i}]", g, "must be a number (s) or None")
@@ -128,24 +130,24 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
         When a ``lam`` is not a finite number > 0 (key ``lams[i]``), or ``p``
         or ``t_guesses`` do not match ``lams`` in length.
     """
-    lams = _listed(lams, "lams")
+    lams = listed(lams, "lams")
     for i, lam in enumerate(lams):
         check_positive(f"lams[{i}]", lam)
     lams = [float(lam) for lam in lams]
     n = len(lams)
-    ps = _per_point(p, n, "p")
+    ps = per_point(p, n, "p")
     guesses = _guesses(t_guesses, n)
     opts = options or SimOptions()
     # The estimate simulate makes without a guess, for all points in one pass.
     need = [i for i in range(n) if guesses[i] is None]
-    estimates = dict(zip(need, _t_estimates(_stacked([ps[i] for i in need]),
+    estimates = dict(zip(need, t_estimates(stacked_params([ps[i] for i in need]),
                                             np.array([lams[i] for i in need])[:, None])
                          if need else ()))
     out: list = [None] * n
     plans = {}
     for i in range(n):
         try:
-            plan = _plan(ps[i], lams[i], opts, guesses[i], estimates.get(i))
+            plan = plan_stroke(ps[i], lams[i], opts, guesses[i], estimates.get(i))
         except (ParameterError, IntegrationError) as exc:
             out[i] = exc
             continue
@@ -157,7 +159,7 @@ def simulate_many(p, lams: Sequence[float], *, options: SimOptions | None = None
     return out
 
 
-def _copies(n: int) -> int:
+def stack_size(n: int) -> int:
     """Stacked size for ``n`` requests: 1, 2, 4, 8, then multiples of 8 (few to build)."""
     return 1 << (n - 1).bit_length() if n <= 8 else 8 * -(-n // 8)
 
@@ -204,13 +206,13 @@ class _Batch:
         """One stacked CVODES call for the requests of the points ``idx``."""
         sts = [self.plans[i].st for i in idx]
         scales = [st.scale(current[i][1]) for st, i in zip(sts, idx)]
-        copies = _copies(len(idx))
-        I_grid, I_end, frac = _integrator(self.opts, load, copies)
+        copies = stack_size(len(idx))
+        I_grid, I_end, frac = stroke_integrator(self.opts, load, copies)
         # the states integrated per copy: dE_v/dlam (row 4) is one stroke's fifth
         # state, stacked strokes' quadrature (stroke.Q_SCALE)
         ni = I_grid.integrator.size1_in("x0") // copies
         x0s = [current[i][0][:ni] / sc[:ni] for i, sc in zip(idx, scales)]
-        pars = [np.array([st.lam, current[i][1]] + _values(st.p)) for st, i in zip(sts, idx)]
+        pars = [np.array([st.lam, current[i][1]] + param_values(st.p)) for st, i in zip(sts, idx)]
         order = [j % len(idx) for j in range(copies)]      # padding repeats real requests
         try:
             r = (I_end if end_only else I_grid)(np.concatenate([x0s[j] for j in order]),
@@ -305,16 +307,16 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
     from .solvers import DEFAULT_TOL, check_inputs, solve
     from .solvers.base import flat_edge, record
     from .solvers.base import ESTIMATE_WITHIN, FOLD, TRUSTED_BELOW
-    from .solvers.newton import _predicted, _step_in_mu
+    from .solvers.newton import predicted_residual, step_in_mu
     from .limits import check_resolvable
 
     t_start = time.perf_counter()
     tol = DEFAULT_TOL if tol is None else tol
     check_positive("tol", tol)
     check_int("max_iter", max_iter)
-    lam0s = _listed(lam0s, "lam0s")
+    lam0s = listed(lam0s, "lam0s")
     n = len(lam0s)
-    ps = _per_point(ps, n, "ps")
+    ps = per_point(ps, n, "ps")
     guesses = _guesses(t_guesses, n)
     opts = sim_options or SimOptions()
     out: list = [None] * n
@@ -378,16 +380,16 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
             # x_max falls with lam: r > 0 puts the root above lam.
             pt.lo, pt.hi = (pt.lam, pt.hi) if r > 0 else (pt.lo, pt.lam)
             if s.moves:
-                new = _step_in_mu(pt.lam, r, s.dx_max_dlam)
+                new = step_in_mu(pt.lam, r, s.dx_max_dlam)
             else:                                   # off the flat branch as newton does
                 lam_f, d_f = flat_edge(pt.p)
                 pt.hi = min(pt.hi, lam_f)
-                new = _step_in_mu(lam_f, pt.p.x0 - pt.p.x_s, d_f)
+                new = step_in_mu(lam_f, pt.p.x0 - pt.p.x_s, d_f)
             if new is None or not pt.lo < new < pt.hi:
                 new = 0.5 * (pt.lo + pt.hi)
                 predicted = math.inf
             else:
-                predicted = _predicted(pt.prev if pt.prev is not None and pt.prev.moves
+                predicted = predicted_residual(pt.prev if pt.prev is not None and pt.prev.moves
                                        else None, s, new, _Level(opts), pt.p.x_m)
             if pt.hi <= pt.lo or new == pt.lam:
                 del active[i]
@@ -424,7 +426,7 @@ def solve_many(ps, lam0s: Sequence[float], tol: float | None = None, *,
 
 
 class _Level:
-    """What ``newton._predicted`` reads of a level: its options."""
+    """What ``newton.predicted_residual`` reads of a level: its options."""
 
     def __init__(self, options: SimOptions):
         self.options = options

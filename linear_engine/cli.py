@@ -694,9 +694,9 @@ def _check_sweep(p: EngineParams, grid, *, method, workers, out, resume, backend
     bad option is reported first even when the output's folder is missing too.
     """
     from .sweeps.problems import problem_of
-    from .sweeps.runner import _check      # the checks sweep() runs first, without writing
-    _check(p, grid, method, workers, out, resume, backend, scheduler,
-           problem_of(problem, free, x_l, x_r), solve_options, batch)
+    from .sweeps.runner import check_sweep      # the checks sweep() runs first, without writing
+    check_sweep(p, grid, method, workers, out, resume, backend, scheduler,
+                problem_of(problem, free, x_l, x_r), solve_options, batch)
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:

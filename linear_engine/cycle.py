@@ -33,10 +33,12 @@ from . import cvodes, model
 from .limits import HEAD_GAP
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
-from .stroke import (SimOptions, _hermite_root, _lead, _next_chunk,  # the stroke's rules
-                     _next_time, _turn_after, hermite)
+from .stroke import (SimOptions, hermite_root, horizon_lead, next_chunk,  # the stroke's rules
+                     next_time, turn_after, hermite)
 
-__all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "cycle_steps", "FREE_KEYS", "heat_work"]
+__all__ = ["CycleRun", "CycleFailure", "simulate_cycle", "cycle_steps", "FREE_KEYS", "heat_work",
+           # for the package's other modules
+           "cycle_integrators", "check_damping"]
 
 #: Keys that may be the design problem's second unknown: every key of the
 #: cycle's model with a ``> 0`` or ``>= 0`` rule (``x_s`` and the bounds of
@@ -126,7 +128,7 @@ def heat_work(p: EngineParams, x_l: float, x_r: float) -> float:
 # so that every component is O(1). Parameters: [lam, T, x_l, nom (3), keys...].
 
 @functools.lru_cache(maxsize=64)
-def _integrators(phase: str, free: str, dirs: tuple, opts: SimOptions, copies: int = 1):
+def cycle_integrators(phase: str, free: str, dirs: tuple, opts: SimOptions, copies: int = 1):
     """``dirs``: the sensitivity directions integrated (a subset of DIRECTIONS, in order);
     ``copies``: stacked cycles' strokes (state, ``p`` and quadrature of copy ``i`` in
     block ``i``; :mod:`linear_engine.cycle_batch`)."""
@@ -206,7 +208,7 @@ class _Phase:
         self.c, self.phase = run, phase
         self.sign = 1.0 if phase == "power" else -1.0
         self.key = (phase, run.free, run.dirs, run.opts)
-        _, _, self.frac, self.rhs = _integrators(*self.key)
+        _, _, self.frac, self.rhs = cycle_integrators(*self.key)
 
     def accel(self, x, v):
         c = self.c
@@ -264,12 +266,12 @@ class _Phase:
                 # a turn just past the chunk's end: Newton from its last point (stroke.py)
                 h = t[-1] - t[-2]
                 a2 = s * self.accel(w[0, -2:], w[1, -2:])
-                beyond = _turn_after(h, s * w[1, -2], a2[0], s * w[1, -1], a2[1],
+                beyond = turn_after(h, s * w[1, -2], a2[0], s * w[1, -1], a2[1],
                                      1.0 + 4 * T / N / h)
                 if beyond is not None:
                     break
                 t_off, q_off, w0 = t_off + T, q_off + q[-1], w[:, -1]
-                T = _next_chunk(T, s * w[1, -1], a2[1])
+                T = next_chunk(T, s * w[1, -1], a2[1])
             else:
                 raise CycleFailure(Cause.OVERDAMPED, f"the {self.phase} stroke has no turning "
                                    "point: the load and viscous friction overdamp it (it creeps "
@@ -289,7 +291,7 @@ class _Phase:
         else:
             a = self.accel(w[0, k:k + 2], w[1, k:k + 2])
             lo, hi = 0.0, t[k + 1] - tk
-            d = _hermite_root(hi, s * wk[1], s * a[0], s * w[1, k + 1], s * a[1])
+            d = hermite_root(hi, s * wk[1], s * a[0], s * w[1, k + 1], s * a[1])
         for _newton in range(100):
             _, wd, qd = yield from self.run(wk, d, end_only=True)
             x, v = wd[0, -1], wd[1, -1]
@@ -299,7 +301,7 @@ class _Phase:
             if abs(delta) <= 1e-6 * (tk + d) and abs(acc) * delta ** 2 <= 1e-6 * gap:
                 break
             lo, hi = (d, hi) if s * v > 0 else (lo, d)
-            d = _next_time(d, delta, lo, hi)
+            d = next_time(d, delta, lo, hi)
         else:
             raise CycleFailure(Cause.INTEGRATOR_FAILURE,
                                f"Newton on the {self.phase} stroke's turning time did not converge")
@@ -355,7 +357,7 @@ def _t_estimate(force, m_s: float, x0: float, x_end: float) -> float:
     return float(np.sum(xi_e / 2 * np.sin(th) / np.sqrt(2 * ws / m_s)) * math.pi / 32)
 
 
-def _check_damping(force, p: EngineParams, x0: float, x_end: float, phase: str) -> None:
+def check_damping(force, p: EngineParams, x0: float, x_end: float, phase: str) -> None:
     """Raise ``CycleFailure(OVERDAMPED)`` when ``c_e + c_f`` overdamps the stroke: at
     the rest point ``x_eq`` of ``force(x)`` (v = 0) ahead of the start, linearized,
     ``m_s e'' + c e' + k e = 0`` has no oscillation for ``c >= 2 sqrt(k m_s)``, so the
@@ -394,7 +396,7 @@ def _horizon(force, p: EngineParams, x0: float, x_end: float, f0: float) -> floa
 
 
 class Request(typing.NamedTuple):
-    """One integration a cycle asks for: the integrator (``_integrators(*key)``, grid or
+    """One integration a cycle asks for: the integrator (``cycle_integrators(*key)``, grid or
     end point) and its scaled start and parameters."""
 
     key: tuple
@@ -407,7 +409,7 @@ def serve(req: Request):
     """One request answered by one CVODES call: ``(xf, qf)``, or CVODES's failure flag in
     words (:func:`linear_engine.cvodes.reason`)."""
     try:
-        return _integrators(*req.key)[1 if req.end_only else 0](req.x0, req.p)
+        return cycle_integrators(*req.key)[1 if req.end_only else 0](req.x0, req.p)
     except RuntimeError as exc:
         return cvodes.reason(exc, req.key[3].max_num_steps)
 
@@ -501,8 +503,8 @@ def cycle_steps(p: EngineParams, lam: float, x_l: float | None = None, *, free: 
         w0[2 + 2 * dirs.index("x_l")] = nom[2]      # dx(0)/dx_l = 1, in units of nom
     power, ret = _Phase(c, "power"), _Phase(c, "return")
     f_power = lambda x: model.force_power(p, x, 0.0, lam, x_l)
-    _check_damping(f_power, p, x_l, kick_head(p), "power")
-    lead = _lead(bool(dirs))
+    check_damping(f_power, p, x_l, kick_head(p), "power")
+    lead = horizon_lead(bool(dirs))
     T1 = lead * t_guess[0] if t_guess else _horizon(f_power, p, x_l, kick_head(p), F0)
     t1, w1, tp, xp, vp, v2p, vpk = yield from power.stroke(w0, T1)
     x_r = w1[0]
@@ -515,7 +517,7 @@ def cycle_steps(p: EngineParams, lam: float, x_l: float | None = None, *, free: 
     w2[0] = x_r
     w2[2::2] = w1[2::2]               # the return stroke starts at x_R: dx/dtheta = dx_R/dtheta
     f_return = lambda x: model.force_return(p, x, 0.0, lam)
-    _check_damping(f_return, p, x_r, -p.x_m, "return")
+    check_damping(f_return, p, x_r, -p.x_m, "return")
     T2 = lead * t_guess[1] if t_guess else _horizon(f_return, p, x_r, -p.x_m, g + p.f_f)
     t2, w3, tr, xr, vr, v2r, vrk = yield from ret.stroke(w2, T2)
     idx = [DIRECTIONS.index(d) for d in dirs]

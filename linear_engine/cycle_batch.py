@@ -30,8 +30,8 @@ from typing import Sequence
 
 import numpy as np
 
-from .batch import MAX_COPIES, _copies, _listed, _per_point, _per_value
-from .cycle import DIRECTIONS, CycleFailure, Request, _integrators, cycle_steps, serve
+from .batch import MAX_COPIES, stack_size, listed, per_point, per_value
+from .cycle import DIRECTIONS, CycleFailure, Request, cycle_integrators, cycle_steps, serve
 from .params import EngineParams, ParameterError
 from .results import Cause
 
@@ -81,8 +81,8 @@ def _serve_stacked(reqs: list) -> list:
     n = len(reqs)
     if n == 1:
         return [serve(reqs[0])]
-    copies = _copies(n)
-    integ = _integrators(*reqs[0].key, copies=copies)[1 if reqs[0].end_only else 0]
+    copies = stack_size(n)
+    integ = cycle_integrators(*reqs[0].key, copies=copies)[1 if reqs[0].end_only else 0]
     order = [j % n for j in range(copies)]          # padding repeats real requests
     try:
         xf, qf = integ(np.concatenate([reqs[j].x0 for j in order]),
@@ -97,7 +97,7 @@ def _serve_stacked(reqs: list) -> list:
 
 def _pairs(t_guesses, n: int) -> list:
     """Per point ``None`` or a pair of stroke times (s); entries that are not > 0 are None."""
-    out = _per_value(t_guesses, n, "t_guesses")
+    out = per_value(t_guesses, n, "t_guesses")
     for i, g in enumerate(out):
         ok = g is None or (isinstance(g, (tuple, list)) and len(g) == 2 and all(
             isinstance(t, numbers.Real) and not isinstance(t, bool) for t in g))
@@ -140,10 +140,10 @@ def simulate_cycle_many(p, lams: Sequence[float], x_ls: Sequence[float | None] |
     ParameterError
         When ``p``, ``x_ls`` or ``t_guesses`` do not match ``lams`` in length.
     """
-    lams = _listed(lams, "lams")
+    lams = listed(lams, "lams")
     n = len(lams)
-    ps = _per_point(p, n, "p")
-    x_ls = _per_value(x_ls, n, "x_ls")
+    ps = per_point(p, n, "p")
+    x_ls = per_value(x_ls, n, "x_ls")
     guesses = _pairs(t_guesses, n)
     return run_many([cycle_steps(ps[i], lams[i], x_ls[i], free=free, options=options,
                                  t_guess=guesses[i], directions=directions) for i in range(n)])
@@ -199,7 +199,7 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
         On a bad ``max_iter``, or ``ps``, ``lam0s``, ``starts`` or ``t_guesses``
         that do not match in length.
     """
-    from .cycle_solvers import DEFAULT_CYCLE_TOL, _finish_steps, design_problem, solve_cycle
+    from .cycle_solvers import DEFAULT_CYCLE_TOL, finish_steps, design_problem, solve_cycle
     from .cycle_solvers.newton import design_steps
     from .params import check_int
 
@@ -209,12 +209,12 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
         if lam0s is None:
             raise ParameterError("lam0s", lam0s, "must give one start per point when ps is "
                                  "one EngineParams")
-        n = len(_listed(lam0s, "lam0s"))
+        n = len(listed(lam0s, "lam0s"))
     else:
-        ps = _listed(ps, "ps")
+        ps = listed(ps, "ps")
         n = len(ps)
-    ps = _per_point(ps, n, "ps")
-    lam0s, starts = _per_value(lam0s, n, "lam0s"), _per_value(starts, n, "starts")
+    ps = per_point(ps, n, "ps")
+    lam0s, starts = per_value(lam0s, n, "lam0s"), per_value(starts, n, "starts")
     guesses = _pairs(t_guesses, n)
     tol = DEFAULT_CYCLE_TOL if tol is None else tol
     out: list = [None] * n
@@ -222,7 +222,7 @@ def solve_cycle_many(ps, free: str = "c_e", *, x_l: float | None = None,
 
     def solve_steps(prob, lam_s, start):
         res = yield from design_steps(prob, lam_s, start, max_iter)
-        return (yield from _finish_steps(prob, "newton", "design", res, t0, lam_s, start,
+        return (yield from finish_steps(prob, "newton", "design", res, t0, lam_s, start,
                                          prob.x_r))
 
     for i in range(n):

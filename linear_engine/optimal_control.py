@@ -81,11 +81,11 @@ def check_u_max(p: EngineParams, u_max, x_l: float | None = None, key: str = "u_
     ParameterError
         Naming ``key``, the value and the rule; or ``x_l`` outside the heads.
     """
-    from .cycle_solvers import _check_x
+    from .cycle_solvers import check_x
     if isinstance(u_max, bool) or not isinstance(u_max, numbers.Real) or \
             not math.isfinite(u_max) or u_max <= 0:
         raise ParameterError(key, u_max, "must be a finite number > 0 (N)")
-    x_l = _check_x("x_l", -p.x_s if x_l is None else x_l, p)
+    x_l = check_x("x_l", -p.x_s if x_l is None else x_l, p)
     push = float(model.area(p) * model.pressure_left(p, x_l) + model.heat_cycle(p, x_l, x_l))
     bound = U_MAX_FACTOR * push
     if u_max > bound:
@@ -188,8 +188,8 @@ class OptimalLoadResult:
 def _collocation(n: int):
     """Radau nodes, derivative matrix and end weights (shared with the collocation solver),
     and the quadrature weights ``B_j = integral of L_j over [0, 1]``."""
-    from .solvers.collocation import _nodes
-    tau, C, D = _nodes(_DEGREE, "radau")
+    from .solvers.collocation import radau_nodes
+    tau, C, D = radau_nodes(_DEGREE, "radau")
     V = np.vander(tau, increasing=True).T           # V[i, j] = tau_j^i
     B = np.linalg.solve(V, 1.0 / np.arange(1, _DEGREE + 2))
     return tau, C, D, B
@@ -326,15 +326,15 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
         On a ``u_max`` that :func:`check_u_max` refuses (``<= 0``, or too large
         for the problem's scaling), bad targets, or an odd/too small ``n_intervals``.
     """
-    from .cycle_solvers import _check_x, solve_cycle
+    from .cycle_solvers import check_x, solve_cycle
     t0 = time.perf_counter()
     u_max = check_u_max(p, u_max, x_l)
     if isinstance(n_intervals, bool) or not isinstance(n_intervals, numbers.Integral) or \
             n_intervals < 8 or n_intervals % 4:
         # two segments a stroke, on this mesh and on the halved one of the error estimate
         raise ParameterError("n_intervals", n_intervals, "must be a multiple of 4, >= 8")
-    x_l = _check_x("x_l", -p.x_s if x_l is None else x_l, p)
-    x_r = _check_x("x_r", p.x_s if x_r is None else x_r, p)
+    x_l = check_x("x_l", -p.x_s if x_l is None else x_l, p)
+    x_r = check_x("x_r", p.x_s if x_r is None else x_r, p)
     if not x_l < x_r:
         raise ParameterError("x_l", x_l, f"must be < x_r = {x_r!r}")
     c = passive if passive is not None else solve_cycle(p, free="c_e", x_l=x_l, x_r=x_r)

@@ -37,7 +37,7 @@ from .params import EngineParams, ParameterError
 from .io import jsonable
 from .results import Cause
 from .statuses import IPOPT_SUCCESS, ipopt_status
-from .sensitivities import (CYCLE_OUTPUTS, KEYS, STROKE_OUTPUTS, _PEAKS, cycle_point,
+from .sensitivities import (CYCLE_OUTPUTS, KEYS, STROKE_OUTPUTS, PEAKS, cycle_point,
                             key_directions, outputs_of, stroke_point)
 from .stroke import SimOptions
 
@@ -223,7 +223,7 @@ class _Problem:
         self.errors: list = []
         self.history: list = []
         self.progress = progress
-        self.peaks = any(n in _PEAKS for n in [obj, *cons])
+        self.peaks = any(n in PEAKS for n in [obj, *cons])
         self.scale = np.array([abs(v) if v != 0 else 1.0 for v in start])
         self.obj_scale = 1.0
         self.n_res = (2 if problem == "cycle" else 1) * (2 if self.durations else 1)
@@ -313,8 +313,8 @@ class _Problem:
         """The durations formulation: each stroke integrated over its given duration
         (``T1``, ``T2`` unknowns), residuals ``x(T1) - x_R*``, ``v(T1) T1``, ``x(T2) - x_L``,
         ``v(T2) T2`` (scaled by ``x_s``); derivatives by the strokes' sensitivity equations
-        (:func:`~linear_engine.sensitivities._eval`), the return stroke's start chained."""
-        from .sensitivities import _T, _X0, _eval, _theta_cols, Point
+        (:func:`~linear_engine.sensitivities.eval_stroke`), the return stroke's start chained."""
+        from .sensitivities import I_T, I_X0, eval_stroke, theta_cols, Point
         nan = (np.full(self.n_res + 1 + len(self.cons), math.nan), None, {}, None)
         try:
             q, lam, x_l, x_r = self.design(z)
@@ -342,23 +342,23 @@ class _Problem:
         for i, ph in enumerate(phases):
             u = np.array([x0, 0.0, Ts[i], lam, x_l if self.problem == "cycle" else 0.0] + pv)
             if jac:
-                cols = tuple(sorted({c for d in keydirs for c in _theta_cols(d, ph)
-                                     if c != _X0} | {_X0, _T}))
+                cols = tuple(sorted({c for d in keydirs for c in theta_cols(d, ph)
+                                     if c != I_X0} | {I_X0, I_T}))
                 try:
-                    out, J = _eval(ph, u, cols, self.opts)
+                    out, J = eval_stroke(ph, u, cols, self.opts)
                 except RuntimeError as exc:
                     self.errors.append(exc)
                     return nan
                 D = np.zeros((3, nd))
                 for j, d in enumerate(keydirs):
-                    for c in _theta_cols(d, ph):
-                        if c != _X0:
+                    for c in theta_cols(d, ph):
+                        if c != I_X0:
                             D[:, j] += J[:, cols.index(c)]
-                D += np.outer(J[:, cols.index(_X0)], start_d)
-                D[:, nd - len(phases) + i] += J[:, cols.index(_T)]
+                D += np.outer(J[:, cols.index(I_X0)], start_d)
+                D[:, nd - len(phases) + i] += J[:, cols.index(I_T)]
             else:
                 try:
-                    out, _ = _eval(ph, u, (), self.opts)
+                    out, _ = eval_stroke(ph, u, (), self.opts)
                 except RuntimeError as exc:
                     self.errors.append(exc)
                     return nan
@@ -665,7 +665,7 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
         that is not a key (or is ``lam`` or the free key), empty bounds or bounds outside
         a key's rule, a start outside its bounds, a bad constraint, an unknown method.
     """
-    from .cycle_solvers import _check_free, _check_x, solve_cycle
+    from .cycle_solvers import check_free, check_x, solve_cycle
     from .solvers import solve
 
     t0 = time.perf_counter()
@@ -677,7 +677,7 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
         raise ParameterError("maximize", maximize, "give exactly one of maximize= or minimize=")
     sense, obj = ("maximize", maximize) if maximize is not None else ("minimize", minimize)
     if problem == "cycle":
-        free = _check_free(p, free)
+        free = check_free(p, free)
         valid = CYCLE_OUTPUTS + (free,)
     else:
         free = None
@@ -701,7 +701,7 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
     if problem == "cycle":
         for name, val in (("x_l", x_l), ("x_r", x_r)):
             if val is not None:
-                _check_x(name, val, p)
+                check_x(name, val, p)
     elif x_l is not None or x_r is not None:
         key = "x_l" if x_l is not None else "x_r"
         raise ParameterError(key, x_l if x_l is not None else x_r,
@@ -725,7 +725,7 @@ def optimize(p: EngineParams, maximize: str | None = None, minimize: str | None 
         progress = _terminal_progress(obj)
     if formulation not in ("durations", "events"):
         raise ParameterError("formulation", formulation, "must be 'durations' or 'events'")
-    peaks = any(n in _PEAKS for n in [obj, *cons])
+    peaks = any(n in PEAKS for n in [obj, *cons])
     durations = None
     if method == "ipopt" and formulation == "durations" and not peaks:
         durations = (c0.t_power, c0.t_return) if problem == "cycle" else (s0.t_turn,)
@@ -768,7 +768,7 @@ def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol,
                                      t_guess=(check.t_power, check.t_return))
                     prob.n_sim += 1
                     outputs.update((k, v) for k, v in outputs_of("cycle", ev)[0].items()
-                                   if k in _PEAKS)
+                                   if k in PEAKS)
         else:
             check = solve(q, lam0=lam, tol=min(tol, 1e-10), sim_options=prob.opts)
             prob.n_sim += check.n_sim

@@ -34,7 +34,9 @@ from .params import EngineParams, ParameterError, kick_head
 from .stroke import SimOptions, simulate
 
 __all__ = ["sensitivity", "Sensitivity", "CYCLE_OUTPUTS", "STROKE_OUTPUTS", "cycle_point",
-           "stroke_point"]
+           "stroke_point",
+           # for the package's other modules
+           "PEAKS", "I_X0", "I_V0", "I_T", "I_LAM", "I_XL", "I_K0", "eval_stroke", "theta_cols"]
 
 KEYS = EngineParams.keys()
 #: Outputs of the cycle whose derivatives are available (``mu`` would need
@@ -45,11 +47,11 @@ CYCLE_OUTPUTS = ("lam", "x_l", "x_r", "x_l_next", "t_power", "t_return", "freque
                  "p_peak_l", "p_peak_r", "compression_ratio_l", "compression_ratio_r")
 #: Outputs of the stroke problem.
 STROKE_OUTPUTS = ("lam", "x_max", "t_turn", "energy_out", "power", "frequency")
-_PEAKS = ("v_peak_power", "v_peak_return", "v_peak")
+PEAKS = ("v_peak_power", "v_peak_return", "v_peak")
 
 # Input vector of one stroke's Function: [x0, v0, T, lam, x_l, keys (resolved) ...].
-_X0, _V0, _T, _LAM, _XL, _K0 = 0, 1, 2, 3, 4, 5
-_N_IN = _K0 + len(KEYS)
+I_X0, I_V0, I_T, I_LAM, I_XL, I_K0 = 0, 1, 2, 3, 4, 5
+_N_IN = I_K0 + len(KEYS)
 
 
 # -- one stroke, differentiable ------------------------------------------------------
@@ -62,12 +64,12 @@ def _force(phase: str, P, x, v, lam, xl):
 @functools.lru_cache(maxsize=256)
 def _integrator(phase: str, cols: tuple, opts: SimOptions) -> cvodes.Evaluator:
     """One stroke with its forward sensitivity equations in the input columns ``cols``
-    (``_T`` excluded: the end state's derivative in the horizon is the ODE itself).
+    (``I_T`` excluded: the end state's derivative in the horizon is the ODE itself).
 
     Physical state ``[x, v, S_x1, S_v1, ...]`` (``S_j = dz/du_j nom_j``) scaled to
     ``[x/x_m, v T/x_m, ...]`` over ``tau in [0, 1]`` so that every component is O(1);
     quadratures ``integral v^2 dt`` and its sensitivities ``integral 2 v S_vj dt``.
-    Parameters: the input vector (``_X0`` ...) and the nominal sizes ``nom``.
+    Parameters: the input vector (``I_X0`` ...) and the nominal sizes ``nom``.
     """
     P, pvec = model.symbolic_params()
     lam, T, xl = ca.SX.sym("lam"), ca.SX.sym("T"), ca.SX.sym("x_l")
@@ -99,23 +101,23 @@ def _nominal(u: np.ndarray, cols: tuple, x_m: float) -> list:
     nom = []
     for c in cols:
         size = abs(u[c])
-        nom.append(x_m if c in (_X0, _XL) else size if size > 0 else 1.0)
+        nom.append(x_m if c in (I_X0, I_XL) else size if size > 0 else 1.0)
     return nom
 
 
-def _eval(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
-    """``out = [x, v, integral v^2 dt]`` after ``u[_T]`` seconds from ``(u[_X0], u[_V0])``
+def eval_stroke(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
+    """``out = [x, v, integral v^2 dt]`` after ``u[I_T]`` seconds from ``(u[I_X0], u[I_V0])``
     and ``J (3, len(cols))``, its derivatives per unit of each input column."""
     u = np.asarray(u, dtype=float)
-    sens = tuple(c for c in cols if c != _T)
-    xm, T = u[_K0 + KEYS.index("x_m")], u[_T]
+    sens = tuple(c for c in cols if c != I_T)
+    xm, T = u[I_K0 + KEYS.index("x_m")], u[I_T]
     nom = _nominal(u, sens, xm)
     y0 = np.zeros(2 + 2 * len(sens))
-    y0[0], y0[1] = u[_X0] / xm, u[_V0] * T / xm
+    y0[0], y0[1] = u[I_X0] / xm, u[I_V0] * T / xm
     for j, c in enumerate(sens):
-        if c == _X0:
+        if c == I_X0:
             y0[2 + 2 * j] = nom[j] / xm         # dx(0)/dx0 = 1, in units of nom
-        elif c == _V0:
+        elif c == I_V0:
             y0[3 + 2 * j] = nom[j] * T / xm
     yf, qf = (a.ravel() for a in _integrator(phase, sens, opts)(y0, np.concatenate([u, nom])))
     phys = yf * np.tile([xm, xm / T], 1 + len(sens))
@@ -123,8 +125,9 @@ def _eval(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
     out = np.array([x, v, qf[0]])
     J = np.zeros((3, len(cols)))
     for j, c in enumerate(cols):
-        if c == _T:
-            a = float(_force(phase, _params_of(u), x, v, u[_LAM], u[_XL])) / u[_K0 + KEYS.index("m_s")]
+        if c == I_T:
+            m_s = u[I_K0 + KEYS.index("m_s")]
+            a = float(_force(phase, _params_of(u), x, v, u[I_LAM], u[I_XL])) / m_s
             J[:, j] = [v, a, v * v]
         else:
             k = sens.index(c)
@@ -135,15 +138,15 @@ def _eval(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions):
 def _params_of(u: np.ndarray):
     """The keys of an input vector as an object with attributes (resolved values)."""
     import types
-    return types.SimpleNamespace(**dict(zip(KEYS, (float(a) for a in u[_K0:]))))
+    return types.SimpleNamespace(**dict(zip(KEYS, (float(a) for a in u[I_K0:]))))
 
 
 def _turn(phase: str, u: np.ndarray, cols: tuple, opts: SimOptions, accel) -> tuple:
-    """The turn of a stroke of horizon ``u[_T]`` (``v = 0`` there, to the caller's
-    accuracy): values ``(x_turn, T, q)`` and their derivatives in ``cols`` (``_T``
+    """The turn of a stroke of horizon ``u[I_T]`` (``v = 0`` there, to the caller's
+    accuracy): values ``(x_turn, T, q)`` and their derivatives in ``cols`` (``I_T``
     excluded) with ``T`` implicit: ``dT = -(dv/dc) / a``."""
-    full = tuple(cols) + (_T,)
-    out, J = _eval(phase, u, full, opts)
+    full = tuple(cols) + (I_T,)
+    out, J = eval_stroke(phase, u, full, opts)
     a = float(accel(out[0], out[1]))
     dT = -J[1, :-1] / J[1, -1] if J[1, -1] != 0 else np.full(len(cols), math.nan)
     dx = J[0, :-1] + J[0, -1] * dT
@@ -156,8 +159,8 @@ def _peak_time(phase: str, u: np.ndarray, t0: float, opts: SimOptions, accel, je
     t = t0
     for _ in range(20):
         w = u.copy()
-        w[_T] = t
-        out, _ = _eval(phase, w, (), opts)
+        w[I_T] = t
+        out, _ = eval_stroke(phase, w, (), opts)
         a, j = float(accel(out[0], out[1])), float(jerk(out[0], out[1]))
         if j == 0:
             break
@@ -170,15 +173,15 @@ def _peak_time(phase: str, u: np.ndarray, t0: float, opts: SimOptions, accel, je
 
 
 # -- the theta directions -------------------------------------------------------------
-def _theta_cols(name: str, phase: str) -> tuple:
+def theta_cols(name: str, phase: str) -> tuple:
     """Columns of a stroke's input vector that the direction ``name`` moves."""
     if name == "lam":
-        return (_LAM,)
+        return (I_LAM,)
     if name == "x_l":
-        return (_X0, _XL) if phase == "power" else ()
+        return (I_X0, I_XL) if phase == "power" else ()
     if name == "x0" and phase == "stroke":
-        return (_X0, _K0 + KEYS.index("x0"))
-    return (_K0 + KEYS.index(name),)
+        return (I_X0, I_K0 + KEYS.index("x0"))
+    return (I_K0 + KEYS.index(name),)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -212,7 +215,7 @@ def _combine(J: np.ndarray, cols: tuple, dirs: tuple, phase: str, extra: dict | 
     """Per direction, the sum of the columns it moves (plus ``extra[name]`` columns)."""
     out = np.zeros((J.shape[0], len(dirs)))
     for j, d in enumerate(dirs):
-        for c in _theta_cols(d, phase):
+        for c in theta_cols(d, phase):
             out[:, j] += J[:, cols.index(c)]
     return out
 
@@ -245,13 +248,13 @@ def cycle_point(p: EngineParams, lam: float, x_l: float, dirs: tuple,
     dy = {k: np.zeros(len(dirs)) for k in _Y_CYCLE}
     u1 = np.array([x_l, 0.0, run.t_power, lam, x_l] + pv)
     u2 = np.array([run.x_r, 0.0, run.t_return, lam, x_l] + pv)
-    cols1 = tuple(sorted({c for d in dirs for c in _theta_cols(d, "power")}))
-    cols2 = tuple(sorted({c for d in dirs for c in _theta_cols(d, "return")} | {_X0}))
+    cols1 = tuple(sorted({c for d in dirs for c in theta_cols(d, "power")}))
+    cols2 = tuple(sorted({c for d in dirs for c in theta_cols(d, "return")} | {I_X0}))
     cd = lambda arr, ph, cols: _combine(np.atleast_2d(arr), cols, dirs, ph)[0]
 
     def chain(arr):
         """A return-stroke derivative: direct, plus through its start x_R."""
-        return cd(arr, "return", cols2) + arr[cols2.index(_X0)] * dy["x_r"]
+        return cd(arr, "return", cols2) + arr[cols2.index(I_X0)] * dy["x_r"]
 
     if dirs:
         _, _, dx1, dT1, dq1 = _turn("power", u1, cols1, opts, acc_p)
@@ -275,8 +278,8 @@ def cycle_point(p: EngineParams, lam: float, x_l: float, dirs: tuple,
                                               - acc(x, v)) / h)(acc)
             tp = _peak_time(ph, u, min(max(t0, 1e-9 * T), T), opts, acc, jerk)
             w = u.copy()
-            w[_T] = tp
-            out, J = _eval(ph, w, cols if dirs else (), opts)
+            w[I_T] = tp
+            out, J = eval_stroke(ph, w, cols if dirs else (), opts)
             y[key] = s * float(out[1])
             if dirs:
                 dy[key] = cd(J[1], ph, cols) if ph == "power" else -chain(J[1])
@@ -302,7 +305,7 @@ def stroke_point(p: EngineParams, lam: float, dirs: tuple, options: SimOptions |
     pv = list(p.resolved().values())
     acc = lambda x, v: float(model.force(p, x, v, lam)) / p.m_s
     u = np.array([p.x0, 0.0, run.t_turn, lam, 0.0] + pv)
-    cols = tuple(sorted({c for d in dirs for c in _theta_cols(d, "stroke")}))
+    cols = tuple(sorted({c for d in dirs for c in theta_cols(d, "stroke")}))
     out, a, dx, dT, dq = _turn("stroke", u, cols, opts, acc)
     cd = lambda arr: _combine(np.atleast_2d(arr), cols, dirs, "stroke")[0]
     v2 = run.energy_out / p.c_e if p.c_e > 0 else float(out[2])
@@ -563,7 +566,7 @@ def sensitivity(p: EngineParams, problem: str = "stroke", outputs=None, *,
             raise ParameterError("p", "cycle", f"the cycle solve did not converge: {sol.message}")
         psol = p.replace(**{free: sol.free_value})
         dirs = ("lam",) + KEYS + ("x_l",)
-        peaks = any(o in _PEAKS for o in outs)
+        peaks = any(o in PEAKS for o in outs)
         pt = cycle_point(psol, sol.lam, sol.x_l, dirs, opts, peaks=peaks,
                          t_guess=(sol.t_power, sol.t_return))
         vals, der = outputs_of("cycle", pt)

@@ -43,7 +43,11 @@ from .limits import (HEAD_GAP, NEAR_CRITICAL, IntegrationError, check_resolvable
 from .params import (EngineParams, ParameterError, check_finite_forces, check_int,
                      check_positive, kick_head, kick_index)
 
-__all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate"]
+__all__ = ["SimOptions", "SimResult", "IntegrationError", "simulate",
+           # for the package's other modules
+           "stroke_integrator", "plan_stroke", "stacked_params", "t_estimates",
+           "param_values", "hermite_root", "horizon_lead", "next_chunk", "next_time",
+           "turn_after"]
 
 
 @dataclasses.dataclass(frozen=True)
@@ -195,7 +199,7 @@ def _rows(opts: SimOptions, load: bool) -> int:
 
 
 @functools.lru_cache(maxsize=32)
-def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
+def stroke_integrator(opts: SimOptions, load: bool = False, copies: int = 1):
     """The grid and end-point integrators of one stroke, or of ``copies`` stacked
     strokes (state and ``p`` of copy ``i`` in block ``i``; see :mod:`linear_engine.batch`)."""
     y, par, dyn, quad = _ode(opts, load, fifth=copies == 1)
@@ -243,12 +247,12 @@ def _integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 _LEAD, _LEAD_PLAIN = 1.03, 1.15
 
 
-def _lead(sensitivities: bool) -> float:
+def horizon_lead(sensitivities: bool) -> float:
     """The first chunk's horizon per expected turning time (see ``_LEAD``)."""
     return _LEAD if sensitivities else _LEAD_PLAIN
 
 
-def _next_chunk(T: float, v: float, a: float) -> float:
+def next_chunk(T: float, v: float, a: float) -> float:
     """The horizon of the chunk after one of ``T`` seconds that ended short of the turn
     at speed ``v > 0`` and acceleration ``a`` (both along the motion): to past the
     turn as ``v / |a|`` extrapolates it (the spring stiffens: the turn comes
@@ -262,7 +266,7 @@ def _grid(n_grid: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=64)
-def _values(p: EngineParams) -> list:
+def param_values(p: EngineParams) -> list:
     """The parameter values in ``EngineParams.keys()`` order (the integrator's ``p``)."""
     return list(p.resolved().values())
 
@@ -273,9 +277,9 @@ class _Stroke:
     def __init__(self, p: EngineParams, lam: float, opts: SimOptions):
         self.p, self.lam, self.opts = p, lam, opts
         self.load = p.c_e + p.c_f > 0        # velocity-proportional forces
-        self.I, self.I_end, self.frac = _integrator(opts, self.load)
+        self.I, self.I_end, self.frac = stroke_integrator(opts, self.load)
         self.ny = _rows(opts, self.load)
-        self.par = np.array([lam, 0.0] + _values(p))     # run sets its T
+        self.par = np.array([lam, 0.0] + param_values(p))     # run sets its T
         self.calls = 0
         self.w0 = self.start = np.zeros(self.ny)
         self.start[0] = p.x0
@@ -326,21 +330,21 @@ def _t_lower_bound(p: EngineParams, lam: float, x_turn: float, f0: float) -> flo
 
 
 def _t_estimate(p: EngineParams, lam: float) -> float:
-    """A rough stroke time, s, for the first chunk's horizon: see :func:`_t_estimates`."""
-    return float(_t_estimates(p, lam)[0])
+    """A rough stroke time, s, for the first chunk's horizon: see :func:`t_estimates`."""
+    return float(t_estimates(p, lam)[0])
 
 
-def _stacked(ps: list) -> types.SimpleNamespace:
+def stacked_params(ps: list) -> types.SimpleNamespace:
     """Parameter sets as one namespace of ``(N, 1)`` arrays, for the model's forces."""
-    values = np.array([_values(q) for q in ps], dtype=float)
+    values = np.array([param_values(q) for q in ps], dtype=float)
     return types.SimpleNamespace(**{k: values[:, i:i + 1]
                                     for i, k in enumerate(EngineParams.keys())})
 
 
-def _t_estimates(p, lam) -> np.ndarray:
+def t_estimates(p, lam) -> np.ndarray:
     """Rough stroke times, s (nan where the estimate finds no turn).
 
-    ``p`` is one EngineParams (``lam`` a number) or :func:`_stacked` parameter
+    ``p`` is one EngineParams (``lam`` a number) or :func:`stacked_params` parameter
     sets (``lam`` an ``(N, 1)`` array): one NumPy pass for all.
 
     The work ``W(x) = int F dx`` of the position forces by the trapezoid rule
@@ -393,7 +397,7 @@ def hermite(h, v0, a0, v1, a1) -> tuple:
     return (2 * v0 - 2 * v1 + h * (a0 + a1), -3 * v0 + 3 * v1 - h * (2 * a0 + a1), h * a0, v0)
 
 
-def _hermite_root(h, v0, a0, v1, a1):
+def hermite_root(h, v0, a0, v1, a1):
     """Root in (0, h) of the cubic Hermite interpolant of v (v0 > 0 >= v1)."""
     c3, c2, c1, _ = hermite(h, v0, a0, v1, a1)
     lo, hi, s = 0.0, 1.0, v0 / (v0 - v1)
@@ -440,7 +444,7 @@ def simulate(p: EngineParams, lam: float, *, options: SimOptions | None = None,
         :func:`check_resolvable`).
     """
     check_positive("lam", lam)
-    plan = _plan(p, float(lam), options or _DEFAULTS, t_guess)
+    plan = plan_stroke(p, float(lam), options or _DEFAULTS, t_guess)
     if isinstance(plan, SimResult):
         return plan
     st = plan.st
@@ -490,7 +494,7 @@ class _Plan:
         return exc
 
 
-def _plan(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None,
+def plan_stroke(p: EngineParams, lam: float, opts: SimOptions, t_guess: float | None,
           estimate: float | None = None):
     """The checks before integrating: the flat branch's SimResult, or a :class:`_Plan`.
     ``estimate``: :func:`_t_estimate`, if computed already (without ``t_guess``).
@@ -546,12 +550,12 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     N = opts.n_grid
     # The first chunk ends at the guess (a nearby lam's turning time) or at the
     # estimate: near the turn, which then lies inside its last grid steps or
-    # just beyond its end (see _turn_after). A guess far below the stroke time
+    # just beyond its end (see turn_after). A guess far below the stroke time
     # would start with many short chunks, whose restarts lost accuracy in a
     # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
     # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
     # estimate (only computed then).
-    lead = _lead(opts.sensitivities)
+    lead = horizon_lead(opts.sensitivities)
     if t_guess and t_guess > 0:
         estimate, T0 = None, lead * t_guess
     else:
@@ -614,7 +618,7 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
             return np.concatenate(ts), np.concatenate(ws, axis=1), None
         if extrapolate:
             h = t[-1] - t[-2]
-            d = _turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]),
+            d = turn_after(h, w[1, -2], st.accel(*w[:2, -2]), w[1, -1], st.accel(*w[:2, -1]),
                             1.0 + 4 * T / st.opts.n_grid / h)
             if d is not None:
                 return np.concatenate(ts), np.concatenate(ws, axis=1), d
@@ -623,11 +627,11 @@ def _chunks(st: "_Stroke", T0: float, x_head: float, rest, extrapolate: bool):
             if 0 < short <= 1e-2 * (p.x_m - abs(rest[0])) and w[1, -1] <= rest[1] * short:
                 raise creep_error(p, lam, rest)
         t_off, w0 = t_off + T, w[:, -1]
-        T = _next_chunk(T, w[1, -1], st.accel(*w[:2, -1]))
+        T = next_chunk(T, w[1, -1], st.accel(*w[:2, -1]))
     raise IntegrationError(lam, "no turning point found (v stayed > 0)")
 
 
-def _turn_after(h, v0, a0, v1, a1, s_max) -> float | None:
+def turn_after(h, v0, a0, v1, a1, s_max) -> float | None:
     """Time after the end of a step of length ``h`` (``v0, v1 > 0``) to the root of
     the step's cubic Hermite interpolant of ``v`` extended beyond it, if that
     root lies within ``(s_max - 1) h`` (four uniform grid steps) with ``v``
@@ -671,7 +675,7 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
     acc = {j: st.accel(*w[:2, j]) for j in ((k,) if beyond is not None else (k, k + 1))}
     if beyond is None:
         lo, hi = 0.0, t[k + 1] - tk
-        d = _hermite_root(hi, wk[1], acc[k], w[1, k + 1], acc[k + 1])
+        d = hermite_root(hi, wk[1], acc[k], w[1, k + 1], acc[k + 1])
         near = (k + 1, k) if d > 0.5 * hi else (k, k + 1)
     else:
         lo, hi, d, near = 0.0, math.inf, beyond, (k,)
@@ -689,11 +693,11 @@ def _newton_on_time(st: "_Stroke", t, w, k: int, beyond):
         if _taylor_close(p, tk + d, x, a, delta):
             return x, v, a, sv, wd, tk + d + delta, delta
         lo, hi = (d, hi) if v > 0 else (lo, d)
-        d = _next_time(d, delta, lo, hi)
+        d = next_time(d, delta, lo, hi)
     raise IntegrationError(st.lam, "Newton on the turning time did not converge")
 
 
-def _next_time(d: float, delta: float, lo: float, hi: float) -> float:
+def next_time(d: float, delta: float, lo: float, hi: float) -> float:
     """Newton's next time ``d + delta`` inside the bracket ``(lo, hi)``, else its middle
     (``2 d`` while no step has passed the turn: ``hi`` infinite)."""
     if lo < d + delta < hi:

@@ -77,7 +77,7 @@ def test_simulate_cycle_many_time_guesses_and_sizes():
 def test_a_failed_stacked_call_serves_each_request_alone(monkeypatch):
     # A stacked CVODES failure, and a non-finite copy, are served again one at a time:
     # exactly what each point gets alone.
-    real = cb._integrators
+    real = cb.cycle_integrators
 
     class Failing:
         def __init__(self, inner, bad):
@@ -91,7 +91,7 @@ def test_a_failed_stacked_call_serves_each_request_alone(monkeypatch):
             return xf, qf
 
     for bad in ("raise", "nan"):
-        monkeypatch.setattr(cb, "_integrators", lambda *k, copies, bad=bad: tuple(
+        monkeypatch.setattr(cb, "cycle_integrators", lambda *k, copies, bad=bad: tuple(
             Failing(e, bad) if j < 2 else e for j, e in enumerate(real(*k, copies=copies))))
         ps, lams, x_ls = zip(*POINTS[:5])
         many = le.simulate_cycle_many(list(ps), lams, x_ls)

@@ -1,6 +1,6 @@
 """The cycle dispatcher's checks and diagnosis (fuzz findings): extreme input is refused
 before anything is integrated, with the key that is really at fault; a failed problem
-gets one cause from every method (``_finish_steps``' diagnosis), with the method's own
+gets one cause from every method (``finish_steps``' diagnosis), with the method's own
 words kept in the message; no input lets an exception other than ParameterError out.
 """
 from __future__ import annotations
@@ -29,8 +29,8 @@ def no_integration(monkeypatch):
     the test: what it guards must be refused before."""
     def integrated(*args, **kw):
         raise AssertionError("integrated")
-    monkeypatch.setattr(cycle_module, "_integrators", integrated)
-    monkeypatch.setattr(shooting, "_integrators", integrated)     # (its own import of it)
+    monkeypatch.setattr(cycle_module, "cycle_integrators", integrated)
+    monkeypatch.setattr(shooting, "cycle_integrators", integrated)     # (its own import of it)
     monkeypatch.setattr(scipy_baseline, "solve_ivp", integrated)
 
 

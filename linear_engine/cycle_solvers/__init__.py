@@ -27,7 +27,9 @@ from ..stroke import SimOptions
 from .base import CycleOutcome, CycleProblem
 
 __all__ = ["solve_cycle", "operating_point", "CYCLE_METHODS", "OPERATING_METHODS",
-           "DEFAULT_CYCLE_TOL"]
+           "DEFAULT_CYCLE_TOL",
+           # for the package's other modules
+           "finish_steps", "check_x", "check_free"]
 
 #: Methods of the design problem, and of the operating point.
 CYCLE_METHODS = ("newton", "ipopt", "shooting", "collocation", "scipy")
@@ -43,7 +45,7 @@ DEFAULT_CYCLE_TOL = 1e-12
 _LOSS_KEYS = ("c_e", "c_f", "f_f")
 
 
-def _check_x(key: str, value, p: EngineParams) -> float:
+def check_x(key: str, value, p: EngineParams) -> float:
     x_mr = kick_head(p)
     if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(value):
         raise ParameterError(key, value, "must be a finite number (m)")
@@ -121,7 +123,7 @@ def _check_start(p: EngineParams, free: str, value: float, estimated: bool) -> N
                              f"{exc.rule}") from None
 
 
-def _check_free(p: EngineParams, free) -> str:
+def check_free(p: EngineParams, free) -> str:
     if not isinstance(free, str):
         raise ParameterError("free", free, "must be one key (lam is the other unknown)")
     if free == "lam":
@@ -234,10 +236,10 @@ def _method(name: str, allowed: tuple):
 def _finish(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0: float,
             lam0: float, start, x_r_target: float | None) -> CycleResult:
     """Re-check the method's answer by simulating the cycle afresh; build the result."""
-    return run_steps(_finish_steps(prob, method, problem, out, t0, lam0, start, x_r_target))
+    return run_steps(finish_steps(prob, method, problem, out, t0, lam0, start, x_r_target))
 
 
-def _finish_steps(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0: float,
+def finish_steps(prob: CycleProblem, method: str, problem: str, out: CycleOutcome, t0: float,
                   lam0: float, start, x_r_target: float | None):
     """:func:`_finish` as a generator of integration requests.
 
@@ -544,9 +546,9 @@ def design_problem(p: EngineParams, free, x_l, x_r, lam0, start, method: str, to
     """``solve_cycle``'s checks of its arguments and its starts: ``(method's module,
     CycleProblem, lam start, free key's start)``; raises ParameterError as it does."""
     mod = _method(method, CYCLE_METHODS)
-    free = _check_free(p, free)
-    x_l = _check_x("x_l", -p.x_s if x_l is None else x_l, p)
-    x_r = _check_x("x_r", p.x_s if x_r is None else x_r, p)
+    free = check_free(p, free)
+    x_l = check_x("x_l", -p.x_s if x_l is None else x_l, p)
+    x_r = check_x("x_r", p.x_s if x_r is None else x_r, p)
     if not x_l < x_r:
         raise ParameterError("x_l", x_l, f"must be < x_r = {x_r!r}")
     check_positive("tol", tol)
@@ -612,7 +614,7 @@ def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,
     t0 = time.perf_counter()
     mod = _method(method, OPERATING_METHODS)
     lam = check_lam("lam", lam, p)
-    x_l0 = _check_x("x_l0", -p.x_s if x_l0 is None else x_l0, p)
+    x_l0 = check_x("x_l0", -p.x_s if x_l0 is None else x_l0, p)
     check_positive("tol", tol)
     allowed = {"newton": ("max_iter",), "shooting": ("max_iter",), "ipopt": ("max_iter",),
                "march": ("max_cycles", "progress"), "scipy": ()}[method]
@@ -622,7 +624,7 @@ def operating_point(p: EngineParams, lam: float, x_l0: float | None = None,
         if key in ("max_iter", "max_cycles"):
             check_int(key, value)
     if p.c_e == p.c_f == p.f_f == 0 and p.q_in > 0:
-        # (as the design's _check_free: a problem the invariant leaves without an answer)
+        # (as the design's check_free: a problem the invariant leaves without an answer)
         raise ParameterError("c_e", p.c_e, "must be > 0 (or c_f, f_f) for an operating point "
                              "with q_in > 0: with no losses the energy invariant E_e + E_cf + "
                              "2 f_f (x_R - x_L) = q_in (1 - ((x_m + x_L)/(x_m + x_R))^(n-1)) "

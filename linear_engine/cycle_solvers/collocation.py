@@ -62,9 +62,9 @@ from ..limits import HEAD_GAP
 from ..params import ParameterError, check_int, kick_head
 from ..results import Cause
 from ..statuses import collocation_status
-# as for the stroke: Radau IIA nodes and matrix; T_i within a factor _T_RANGE of the start
-# cycle's stroke times; positions within _X_MARGIN of the way from the targets to the heads
-from ..solvers.collocation import _T_RANGE, _X_MARGIN, _nodes
+# as for the stroke: Radau IIA nodes and matrix; T_i within a factor T_RANGE of the start
+# cycle's stroke times; positions within X_MARGIN of the way from the targets to the heads
+from ..solvers.collocation import T_RANGE, X_MARGIN, radau_nodes
 from .base import CycleOutcome, CycleProblem, start_cycle, try_run
 
 __all__ = ["Options", "design"]
@@ -135,7 +135,7 @@ def _transcription(free: str, n_mesh: int, degree: int, hessian: str,
     lam, khat, That = ca.SX.sym("lam"), ca.SX.sym("khat"), ca.SX.sym("That", 2)
     # The model with the free key an unknown of the NLP.
     Q = types.SimpleNamespace(**{**vars(P), free: khat * k_ref})
-    root, C, _ = _nodes(degree, "radau")
+    root, C, _ = radau_nodes(degree, "radau")
     h = 1.0 / n_mesh
     taus = np.concatenate([[0.0]] + [i * h + h * root[1:] for i in range(n_mesh)])
     n_free = len(taus) - 2
@@ -176,14 +176,14 @@ def _transcription(free: str, n_mesh: int, degree: int, hessian: str,
 
 def _bounds(tr: _Transcription, prob: CycleProblem, k_ref: float):
     p = prob.p
-    xlo = (prob.x_l - _X_MARGIN * (prob.x_l + p.x_m)) / p.x_m
-    xhi = (prob.x_r + _X_MARGIN * (kick_head(p) * (1 - HEAD_GAP) - prob.x_r)) / p.x_m
+    xlo = (prob.x_l - X_MARGIN * (prob.x_l + p.x_m)) / p.x_m
+    xhi = (prob.x_r + X_MARGIN * (kick_head(p) * (1 - HEAD_GAP) - prob.x_r)) / p.x_m
     n = tr.n_free
     # the key's rule is > 0 or >= 0; keep m_s (a divisor) and b_l away from 0
     k_lo = 0.0 if prob.free in ("c_e", "c_f", "f_f", "q_in", "p_l") else 1e-3
-    lbw = np.concatenate([[p.lam_min, k_lo, 1 / _T_RANGE, 1 / _T_RANGE],
+    lbw = np.concatenate([[p.lam_min, k_lo, 1 / T_RANGE, 1 / T_RANGE],
                           np.tile([xlo, 0.0], n), np.tile([xlo, -np.inf], n)])
-    ubw = np.concatenate([[p.lam_max, np.inf, _T_RANGE, _T_RANGE],
+    ubw = np.concatenate([[p.lam_max, np.inf, T_RANGE, T_RANGE],
                           np.tile([xhi, np.inf], n), np.tile([xhi, 0.0], n)])
     return lbw, ubw
 

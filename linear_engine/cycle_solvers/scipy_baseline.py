@@ -13,7 +13,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 from scipy.optimize import root
 
-from ..cycle import CycleFailure, CycleIterate, _check_damping
+from ..cycle import CycleFailure, CycleIterate, check_damping
 from ..limits import HEAD_GAP
 from ..params import EngineParams, ParameterError, kick_head, kick_index
 from ..results import Cause
@@ -80,11 +80,11 @@ def cycle(p: EngineParams, lam: float, x_l: float) -> tuple[float, float]:
         raise _Failed("no power stroke", Cause.STICKS)
     span = 1e3 * math.sqrt(p.m_s * p.x_m / (p.area * p.p_r))
     # an overdamped stroke creeps for minutes of DOP853 steps: refuse it first
-    _check_damping(lambda x: power(0, [x, 0.0])[1] * p.m_s, p, x_l, kick_head(p), "power")
+    check_damping(lambda x: power(0, [x, 0.0])[1] * p.m_s, p, x_l, kick_head(p), "power")
     x_r, _ = _turn(power, x_l, 1.0, span, x_head_r)
     if back(0, [x_r, 0.0])[1] >= 0:
         raise _Failed("sticks at x_R", Cause.STICKS)
-    _check_damping(lambda x: back(0, [x, 0.0])[1] * p.m_s, p, x_r, -p.x_m, "return")
+    check_damping(lambda x: back(0, [x, 0.0])[1] * p.m_s, p, x_r, -p.x_m, "return")
     x_next, _ = _turn(back, x_r, -1.0, span, x_head_l)
     return x_r, x_next
 

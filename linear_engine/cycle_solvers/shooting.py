@@ -34,7 +34,7 @@ import math
 import casadi as ca
 import numpy as np
 
-from ..cycle import CycleIterate, _integrators
+from ..cycle import CycleIterate, cycle_integrators
 from ..results import Cause
 from ..statuses import rootfinder_status
 from .base import NEAR_HEAD, CycleOutcome, CycleProblem, start_cycle, try_run
@@ -56,7 +56,8 @@ def segment_options(options):
 def _segment(prob: CycleProblem, phase: str, x0, lam, T, x_l, pv):
     """Scaled end state ``(x/x_m, v T/x_m)`` of one stroke from rest at ``x0`` over ``T``."""
     p = prob.p
-    I_end = _integrators(phase, prob.free or "c_e", (), segment_options(prob.options))[1].integrator
+    opts = segment_options(prob.options)
+    I_end = cycle_integrators(phase, prob.free or "c_e", (), opts)[1].integrator
     y = I_end(x0=ca.vertcat(x0 / p.x_m, 0), p=ca.vertcat(lam, T, x_l, *_NOM, pv))["xf"]
     return y[0], y[1]
 

@@ -77,13 +77,15 @@ from ..statuses import collocation_status
 from .base import Outcome, RootProblem, check_int, record
 from .shooting import scaled_ode
 
-__all__ = ["Options", "run"]
+__all__ = ["Options", "run",
+           # for the package's other modules
+           "T_RANGE", "X_MARGIN", "radau_nodes"]
 
 #: T may move this factor either way from its first guess.
-_T_RANGE = 50.0
+T_RANGE = 50.0
 #: Position bounds: halfway from the stroke ends to the heads (inactive at the
 #: solution; they only keep the power laws away from the heads).
-_X_MARGIN = 0.5
+X_MARGIN = 0.5
 
 
 @dataclasses.dataclass(frozen=True)
@@ -141,7 +143,7 @@ class Options:
 
 
 # -- the transcription -------------------------------------------------------
-def _nodes(degree: int, scheme: str):
+def radau_nodes(degree: int, scheme: str):
     """Local nodes [0, c_1..c_d], derivative matrix C and end weights D."""
     tau = np.array([0.0] + list(ca.collocation_points(degree, scheme)))
     C = np.zeros((degree + 1, degree + 1))
@@ -234,7 +236,7 @@ def _transcription(n_mesh: int, degree: int, scheme: str, max_iter: int) -> _Tra
     P, pvec = model.symbolic_params()
     T_ref = ca.SX.sym("T_ref")
     h = ca.SX.sym("h", n_mesh)             # interval widths in tau, summing to 1
-    tau_root, C, D = _nodes(degree, scheme)
+    tau_root, C, D = radau_nodes(degree, scheme)
     radau = scheme == "radau"
     per = degree if radau else degree + 1
     n_free = n_mesh * per - 1
@@ -275,12 +277,12 @@ def _transcription(n_mesh: int, degree: int, scheme: str, max_iter: int) -> _Tra
 
 
 def _bounds(tr: _Transcription, p: EngineParams, T_ref: float):
-    xlo = (p.x0 - _X_MARGIN * (p.x0 + p.x_m)) / p.x_m
-    xhi = (p.x_s + _X_MARGIN * (kick_head(p) - p.x_s)) / p.x_m
+    xlo = (p.x0 - X_MARGIN * (p.x0 + p.x_m)) / p.x_m
+    xhi = (p.x_s + X_MARGIN * (kick_head(p) - p.x_s)) / p.x_m
     zlo = np.tile([xlo, 0.0], tr.n_free)
     zhi = np.tile([xhi, np.inf], tr.n_free)
-    lbw = np.concatenate([[p.lam_min, 1.0 / _T_RANGE], zlo])
-    ubw = np.concatenate([[p.lam_max, _T_RANGE], zhi])
+    lbw = np.concatenate([[p.lam_min, 1.0 / T_RANGE], zlo])
+    ubw = np.concatenate([[p.lam_max, T_RANGE], zhi])
     return lbw, ubw
 
 

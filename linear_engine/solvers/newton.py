@@ -69,11 +69,11 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
         if s is None:
             new = None                      # no derivative there: bisect
         elif s.moves:
-            new = _step_in_mu(lam, r, s.dx_max_dlam)
+            new = step_in_mu(lam, r, s.dx_max_dlam)
         else:
             lam_f, d_f = flat_edge(p)
             hi = min(hi, lam_f)
-            new = _step_in_mu(lam_f, p.x0 - p.x_s, d_f)
+            new = step_in_mu(lam_f, p.x0 - p.x_s, d_f)
         if new is None or not lo < new < hi:
             # The second Newton step out through lam_min (lam_max) evaluates
             # that bound: if the root lies beyond it the bracket collapses
@@ -85,7 +85,7 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
                 not any(h.lam == bound for h in history) else 0.5 * (lo + hi)
             predicted = math.inf
         else:
-            predicted = _predicted(prev, s, new, ev, p.x_m)
+            predicted = predicted_residual(prev, s, new, ev, p.x_m)
         if s is not None and s.moves:
             prev = s
         if hi <= lo or (new == lam and ev is sched.decisive):   # collapsed onto a bound
@@ -96,7 +96,7 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
                    failure=f"max_iter = {opts.max_iter} reached with |x_max - x_s| = {abs(r):.3g} m")
 
 
-def _predicted(prev, s, new: float, ev, x_m: float) -> float:
+def predicted_residual(prev, s, new: float, ev, x_m: float) -> float:
     """The residual expected at ``new`` after a Newton step from stroke ``s``, m.
 
     ``|x''| dlam^2 / 2`` with ``x''`` from the derivatives of the last two
@@ -115,7 +115,7 @@ def _predicted(prev, s, new: float, ev, x_m: float) -> float:
     return 0.5 * abs(curvature) * (new - s.lam) ** 2 + 10.0 * ev.options.rtol * x_m
 
 
-def _step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:
+def step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:
     """The Newton step taken in ``mu = lam^2``, returned as ``lam``.
 
     The kickback force is linear in ``lam^2``, so ``x_max`` is nearer linear

@@ -150,7 +150,7 @@ class CycleSweep:
                 "x_r": repr(self.x_r)}
 
     def check(self, p: EngineParams, grid_keys, method: str, solve_options: dict):
-        from ..cycle_solvers import CYCLE_METHODS, DEFAULT_CYCLE_TOL, _check_free, _check_x
+        from ..cycle_solvers import CYCLE_METHODS, DEFAULT_CYCLE_TOL, check_free, check_x
         from ..stroke import SimOptions
 
         if method not in CYCLE_METHODS:
@@ -159,11 +159,11 @@ class CycleSweep:
         if self.free in grid_keys:
             raise ParameterError("free", self.free, "is swept by the grid: the free key is an "
                                  "unknown of each point; sweep other keys")
-        _check_free(p, self.free)
+        check_free(p, self.free)
         for key in ("x_l", "x_r"):
             value = getattr(self, key)
             if value is not None:
-                _check_x(key, value, p)
+                check_x(key, value, p)
         if self.x_l is not None and self.x_r is not None and not self.x_l < self.x_r:
             raise ParameterError("x_l", self.x_l, f"must be < x_r = {self.x_r!r}")
         lam0 = solve_options.pop("lam0", None)

@@ -17,7 +17,9 @@ from .problems import DEFAULT_START, problem_of, warm_values
 from .store import CsvStore, check_out
 from .table import SweepTable
 
-__all__ = ["sweep", "DEFAULT_START"]
+__all__ = ["sweep", "DEFAULT_START",
+           # for the package's other modules
+           "check_sweep"]
 
 
 
@@ -50,8 +52,8 @@ def _progress_bar(total: int, initial: int, enabled: bool):
                 disable=not on, dynamic_ncols=True, smoothing=0.1)
 
 
-def _check(p, grid, method, workers, out, resume, backend, scheduler, kind, solve_options,
-           batch=True):
+def check_sweep(p, grid, method, workers, out, resume, backend, scheduler, kind,
+                solve_options, batch=True):
     """Every argument checked, nothing created: ``(Job, workers)``."""
     if not isinstance(p, EngineParams):
         raise ParameterError("p", p, "must be an EngineParams")
@@ -168,8 +170,8 @@ def sweep(p: EngineParams, grid: Mapping[str, Sequence[float]], method: str = "n
     """
     t_start = time.perf_counter()
     kind = problem_of(problem, free, x_l, x_r)
-    job, workers = _check(p, grid, method, workers, out, resume, backend, scheduler, kind,
-                          dict(solve_options), batch)
+    job, workers = check_sweep(p, grid, method, workers, out, resume, backend, scheduler,
+                               kind, dict(solve_options), batch)
     n_points = job.grid.n_points
     client, own_client = backends.dask_client(scheduler) if backend == "dask" else (None, False)
     try:
