@@ -17,12 +17,14 @@ A march is declared unstable only where its drifts alternate in sign while they
 grow: a fixed point then lies between every two iterates and repels them. A
 drift that grows with one sign is the march crossing a stretch where the return
 map expands (``mu > 1`` there, between a start near the left head and a stable
-point farther right): it goes on. Integrates without sensitivities; a progress
-bar (tqdm) shows on a terminal.
+point farther right): it goes on. Each cycle is integrated as the dispatcher's
+re-check integrates it, with the sensitivity to ``x_L`` (its ``mu``: without it
+CVODES's error test takes longer steps, and the drift it measures differs from
+the re-check's by a fraction of tol); a progress bar (tqdm) shows on a terminal.
 
 :func:`settle` is the dispatcher's start for the other methods: the cycles an
 engine started at ``x_l0`` runs until its drift has fallen well below the
-largest it had (docs/cycle.md, "Operating points").
+largest it had (docs/cycle.md, "The two problems").
 """
 from __future__ import annotations
 
@@ -42,24 +44,12 @@ SETTLE_FRACTION, SETTLE_CYCLES = 0.01, 200
 #: The drift at which the march stops, as a fraction of tol: the margin that a fresh
 #: integration's noise on the drift needs.
 STOP_FRACTION = 0.5
-#: Cycles over which the drift is averaged at most, and over which mu is estimated from
-#: the drifts' decay at most (a long baseline, so that the noise on two drifts matters
-#: little against their ratio).
-_WINDOW, _BASELINE = 8, 32
+#: Cycles over which the drift is averaged at most.
+_WINDOW = 8
 #: The noise zone: drifts below this many times the larger of tol and the integrator's
-#: resolution ``10 rtol x_m``. There mu is not estimated, and a best drift that has not
-#: fallen for as many cycles as should have halved it (at least _MIN_STALL) has reached
-#: the integrator's noise.
+#: resolution ``10 rtol x_m``. There a best drift that has not fallen for as many cycles
+#: as should have halved it (at least _MIN_STALL) has reached the integrator's noise.
 _NOISE_ZONE, _MIN_STALL = 10.0, 30
-
-
-def _mu(drifts: list) -> float:
-    """The drifts' mean ratio per cycle over the last cycles (nan before there are enough)."""
-    w = min(_BASELINE, len(drifts) - 1)
-    if w < 4 or drifts[-1 - w] == 0:
-        return math.nan
-    # the magnitude over the baseline, the sign (mu < 0: the drift alternates) from the last
-    return math.copysign(abs(drifts[-1] / drifts[-1 - w]) ** (1 / w), drifts[-1] * drifts[-2])
 
 
 def _smoothed(drifts: list, mu: float) -> float:
@@ -112,13 +102,13 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
 
     ``progress``: True shows a tqdm bar, False never, None (default) on a terminal only.
     The outcome's ``info`` has ``cycles``, ``drifts`` (m) and ``mu_estimate``, the
-    drifts' decay ratio while they were above the noise zone.
+    multiplier of the last cycle run.
     """
     x = x_l0
     history: list = []
     drifts: list = []
     growing = 0
-    mu = math.nan                   # estimated while the drift is clear of the noise
+    mu = math.nan                   # the last cycle's
     best = (math.inf, x, 0)         # smallest |drift| so far: (|d|, its start, its cycle)
     info = {"drifts": drifts}
     zone = _NOISE_ZONE * max(prob.tol, 10 * prob.options.rtol * prob.p.x_m)
@@ -126,18 +116,17 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                disable=None if progress is None else not progress)
     try:
         for n in range(1, max_cycles + 1):
-            run, err = try_run(prob, lam, None, x)       # no sensitivities
+            run, err = try_run(prob, lam, None, x, directions=("x_l",))
             record(history, lam, None, run, x)
             bar.update(1)
-            info.update(cycles=n, mu_estimate=mu)
+            info["cycles"] = n
             if err:
                 return CycleOutcome(lam, None, x, n, history, f"cycle {n} failed: {err.reason}",
                                     err.cause, info=info)
             d = run.x_l_next - x
             drifts.append(d)
             bar.set_postfix_str(f"drift {abs(d):.2e} m", refresh=False)
-            if abs(d) > zone:
-                mu = _mu(drifts) if not math.isnan(_mu(drifts)) else mu
+            mu = info["mu_estimate"] = run.mu
             if abs(d) < best[0]:
                 best = (abs(d), x, n)
             x = run.x_l_next
@@ -149,7 +138,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                 # the re-check of the best start (whose drift was measured) judges it
                 where = (f"with mu = {mu:.4g} the fixed point is about "
                          f"{best[0] / (1 - mu):.3g} m away" if abs(mu) < 1 else
-                         "mu was not resolved before the noise")
+                         f"mu = {mu:.4g}")
                 return CycleOutcome(
                     lam, None, best[1], n, history,
                     f"the drift stopped falling at {best[0]:.3g} m (cycle {best[2]}; none "

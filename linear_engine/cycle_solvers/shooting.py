@@ -42,6 +42,11 @@ from .base import NEAR_HEAD, CycleOutcome, CycleProblem, start_cycle, try_run
 _NOM = [1.0, 1.0, 1.0]         # the integrators' sensitivity scales (unused: no directions)
 #: The segments' integrator tolerances relative to the options' (see the module's docstring).
 SEGMENT_TIGHTENING = 0.1
+#: A rootfinder that stops with its turning points this many tol or fewer from the targets
+#: hands its answer to the dispatcher's re-check.
+_NEAR_ROOT = 100.0
+#: Newton steps on the cycle's drift that polish an operating point's root at most.
+_POLISH_STEPS = 2
 #: An operating point's root whose cycle (integrated with events) turns farther than this
 #: many tol from the root's x_R is a root of other segments (past a turning point).
 _NOT_THIS_CYCLE = 1e3
@@ -98,10 +103,12 @@ def _solve(prob, G, u0, scale, max_iter):
         return u * scale, "the rootfinder ended at a non-finite point", Cause.DIVERGED, iters
     if st.get("success", False):
         return u * scale, None, None, iters
-    # positions are residuals 0 and 2, scaled by x_m; within tol the re-check judges
+    # positions are residuals 0 and 2, scaled by x_m; near the root the re-check judges:
+    # a whole-stroke segment's error can keep the rootfinder from abstol, while the cycle
+    # integrated with events (its drift) meets tol
     miss = float(np.max(np.abs(np.array(G(u)).ravel()[[0, 2]]))) * prob.p.x_m
     prob.n_sim += 1
-    if miss <= prob.tol:
+    if miss <= _NEAR_ROOT * prob.tol:
         return u * scale, None, None, iters
     cause, sentence = rootfinder_status(st, max_iter)
     return u * scale, f"{sentence} (its turning points miss by {miss:.3g} m, tol " \
@@ -157,7 +164,7 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
     if failure is None:
         # a segment over T_1 may pass its turning point and end at rest at a later one: a
         # root of G that is not the cycle from x_L, which the cycle's events show
-        run, err = try_run(prob, lam, None, x_l)
+        run, err = try_run(prob, lam, None, x_l, directions=("x_l",))
         if err or max(abs(run.x_r - x_r), abs(run.x_l_next - x_l)) > _NOT_THIS_CYCLE * prob.tol:
             return CycleOutcome(lam, None, x_l0, iters, history,
                                 f"the rootfinder's root (x_L = {x_l:.9g} m, x_R = {x_r:.9g} m, "
@@ -168,4 +175,16 @@ def operating_point(prob: CycleProblem, lam: float, x_l0: float,
                                     f"{run.t_power:.4g} s and at x_L' = {run.x_l_next:.9g} m "
                                     f"after {run.t_return:.4g} s: its segments pass a turning "
                                     "point"), Cause.SOLVER_FAILURE, info=info)
+        # the segments' error leaves the root a few tol off the cycle's fixed point: polish
+        # at the decisive level, Newton steps on the cycle's drift with its mu
+        info["polish_steps"] = 0
+        while abs(run.x_l_next - x_l) > prob.tol and info["polish_steps"] < _POLISH_STEPS \
+                and run.mu != 1.0:
+            x_l -= (run.x_l_next - x_l) / (run.mu - 1.0)
+            info["polish_steps"] += 1
+            history.append(CycleIterate(lam, None, x_l, math.nan, math.nan))
+            run, err = try_run(prob, lam, None, x_l, directions=("x_l",))
+            if err:
+                return CycleOutcome(lam, None, x_l0, iters, history, "the polish step's cycle "
+                                    f"failed: {err.reason}", err.cause, info=info)
     return CycleOutcome(lam, None, x_l, iters, history, failure, cause, info=info)
