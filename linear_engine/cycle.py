@@ -574,7 +574,7 @@ class CycleResult:
         from the re-check simulation.
     converged : bool
         Every residual ``<= tol`` in magnitude, from the re-check, never from a solver's status.
-    cause : str
+    cause : Cause
         A :class:`~linear_engine.results.Cause` value.
     message : str
         What happened; on failure, the cause and what to try.
@@ -633,7 +633,7 @@ class CycleResult:
     x_l_next: float
     residual: tuple
     converged: bool
-    cause: str
+    cause: Cause
     message: str
     iterations: int
     n_sim: int

@@ -17,6 +17,7 @@ A figure path (:func:`figure_path`):
 """
 from __future__ import annotations
 
+import enum
 import math
 import os
 import tempfile
@@ -214,4 +215,6 @@ def jsonable(obj):
         return {str(k): jsonable(v) for k, v in obj.items()}
     if isinstance(obj, (list, tuple)):
         return [jsonable(v) for v in obj]
+    if isinstance(obj, enum.Enum):
+        return obj.value
     return obj

@@ -138,7 +138,8 @@ class OptimalLoadResult:
     converged : bool
         IPOPT converged on both meshes and the power beats neither nothing nor physics
         (``power > 0``).
-    cause, message : str
+    cause : Cause
+    message : str
     iterations : int
         IPOPT iterations on the main mesh.
     time_s : float
@@ -166,7 +167,7 @@ class OptimalLoadResult:
     t_grid: np.ndarray
     u_grid: np.ndarray
     converged: bool
-    cause: str
+    cause: Cause
     message: str
     iterations: int
     time_s: float
@@ -373,7 +374,7 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
     if res is None:
         return OptimalLoadResult(float(u_max), nan, x_l, x_r, nan, nan, nan, nan, nan, c.power,
                                  c.free_value, c.lam, nan, nan, n_intervals, *([np.zeros(0)] * 6),
-                                 False, cause.value, message, 0, time.perf_counter() - t0)
+                                 False, cause, message, 0, time.perf_counter() - t0)
     seg = res["Ts"]
     T1, T2 = seg.sum(axis=1)
     tau = res["tau"]
@@ -412,7 +413,7 @@ def optimal_load(p: EngineParams, u_max: float, x_l: float | None = None,
         gain=power / c.power - 1.0, error_estimate=err, n_intervals=n,
         t=np.concatenate(ts), x=np.concatenate(xs), v=np.concatenate(vs), u=np.concatenate(us),
         t_grid=np.concatenate(tg), u_grid=np.concatenate(ug), converged=bool(ok),
-        cause=cause.value, message=message, iterations=res["iterations"],
+        cause=cause, message=message, iterations=res["iterations"],
         time_s=time.perf_counter() - t0)
 
 

@@ -93,7 +93,7 @@ class OptimizationResult:
     converged : bool
         The method stopped at an optimum, the re-check solve of the optimal design
         converged to the same ``lam``, and every constraint holds.
-    cause : str
+    cause : Cause
         A :class:`~linear_engine.results.Cause` value.
     message : str
     history : tuple of float
@@ -120,7 +120,7 @@ class OptimizationResult:
     n_jacobian: int
     time_s: float
     converged: bool
-    cause: str
+    cause: Cause
     message: str
     history: tuple
     check: object = None
@@ -507,7 +507,7 @@ def _recheck_cycle(prob: _Problem, q: EngineParams, lam: float, x_l: float, x_r:
                              directions=("x_l",), t_guess=prob.t_guess)
     except CycleFailure as exc:
         return CycleResult(x_r=math.nan, x_l_next=math.nan, residual=(math.nan, math.nan),
-                           converged=False, cause=exc.cause.value,
+                           converged=False, cause=exc.cause,
                            message=f"the optimal cycle fails: {exc.reason}", **common), \
             {}, False, exc.reason
     out = cycle_outputs(q, run)
@@ -515,7 +515,7 @@ def _recheck_cycle(prob: _Problem, q: EngineParams, lam: float, x_l: float, x_r:
     ok = max(abs(r) for r in residual) <= tol
     fields = {k: v for k, v in out.items() if k not in ("lam", "x_l", "x_r", "x_l_next")}
     check = CycleResult(x_r=run.x_r, x_l_next=run.x_l_next, residual=residual, converged=ok,
-                        cause=(Cause.CONVERGED if ok else Cause.TOL_NOT_RESOLVABLE).value,
+                        cause=Cause.CONVERGED if ok else Cause.TOL_NOT_RESOLVABLE,
                         message="the optimal cycle is periodic: |x_R - x_R*|, |x_L' - x_L| <= "
                         f"tol = {tol:g} m" if ok else f"the optimal cycle is not periodic: "
                         f"residuals {residual[0]:.3g}, {residual[1]:.3g} m > tol = {tol:g} m",
@@ -838,6 +838,6 @@ def _finish(prob: _Problem, method, zopt, iters, failure, lam_g, lam_x, t0, tol,
         constraints=achieved, binding=tuple(binding), multipliers=mult, iterations=iters,
         n_sim=prob.n_sim, n_jacobian=prob.n_jacobian, time_s=time.perf_counter() - t0,
         converged=converged,
-        cause=cause.value, message=message,
+        cause=cause, message=message,
         history=tuple(float(prob.sense_sign * h * obj_scale) for h in prob.history),
         check=check)

@@ -9,9 +9,14 @@ from .io import jsonable
 
 
 class Cause(str, enum.Enum):
-    """Why a solve ended, as data (``SolveResult.cause``; the CLI's JSON and sweeps' CSV
-    carry its value). ``message`` says the same in words, with what to try.
+    """Why a solve ended, as data (the ``cause`` of every result: stroke, cycle,
+    optimization; the CLI's JSON and sweeps' CSV carry its value). ``message`` says the
+    same in words, with what to try. A ``str``: it equals, prints and formats as its value.
     """
+
+    # as its value on every Python (3.12 formats a mixed-in enum by its name otherwise)
+    __str__ = str.__str__
+    __format__ = str.__format__
 
     #: ``|x_max(lam) - x_s| <= tol``, re-checked by simulating.
     CONVERGED = "converged"

@@ -91,3 +91,23 @@ def test_the_checker_sees_each_kind_of_private_use(tmp_path):
 @pytest.mark.parametrize("path", FILES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_no_module_uses_another_modules_private_name(path):
     assert violations(path) == []
+
+
+def test_every_results_cause_is_a_cause():
+    """Each frozen result dataclass of the package types its ``cause`` as ``Cause``; the
+    enum prints, formats and serialises as its value."""
+    import dataclasses
+    import json
+
+    import linear_engine as le
+    from linear_engine.cycle import CycleResult
+    from linear_engine.optimal_control import OptimalLoadResult
+    from linear_engine.optimization import OptimizationResult
+    from linear_engine.results import Cause, SolveResult
+    for cls in (SolveResult, CycleResult, OptimizationResult, OptimalLoadResult):
+        hints = {f.name: f.type for f in dataclasses.fields(cls)}
+        assert hints["cause"] in ("Cause", Cause), cls
+    c = Cause.INTO_HEAD
+    assert str(c) == f"{c}" == c == "stroke_into_head" and json.dumps(c) == '"stroke_into_head"'
+    r = le.operating_point(le.EngineParams.from_preset("paper-eq3").replace(c_e=25.0), 1.0)
+    assert type(r.cause) is Cause and r.to_dict(trajectory=False)["cause"] == r.cause.value

@@ -162,9 +162,9 @@ def test_tutorial_code_blocks_run(tmp_path, monkeypatch, capsys):
     for r in (ns["r"], ns["h"]):
         assert r.converged and abs(r.lam - lam_star) <= 1e-10, r.message
     assert [it.lam for it in ns["h"].history[:2]] == [2.0, 1.5]          # s0 = 0.5
-    # The cause and the default start: "Cause.CONVERGED converged", "0.9 False
+    # The cause and the default start: "True converged", "0.9 False
     # root_outside_bounds" (1.0 lies above lam_max), "True nan" (analytic with a load).
-    assert ns["r"].cause is le.Cause.CONVERGED and "Cause.CONVERGED converged" in out
+    assert ns["r"].cause is le.Cause.CONVERGED and "True converged" in out
     bad = ns["bad"]
     assert not bad.converged and bad.cause is le.Cause.ROOT_OUTSIDE_BOUNDS
     assert bad.lam0 == 0.9 == ns["tight"].lam_max and "0.9 False root_outside_bounds" in out

@@ -314,7 +314,7 @@ def finish_steps(prob: CycleProblem, method: str, problem: str, out: CycleOutcom
         free_value=None if out.value is None else float(out.value),
         x_r=fields.pop("x_r", math.nan), x_l_next=fields.pop("x_l_next", math.nan),
         residual=tuple(float(r) for r in residual), converged=bool(converged),
-        cause=cause.value, message=message, iterations=int(out.iterations), n_sim=prob.n_sim,
+        cause=cause, message=message, iterations=int(out.iterations), n_sim=prob.n_sim,
         time_s=time.perf_counter() - t0, history=tuple(out.history), tol=prob.tol,
         lam0=float(lam0), start=None if start is None else float(start), info=info, **fields)
 
