@@ -159,3 +159,33 @@ def test_shooting_operating_point_refuses_a_root_of_segments_past_a_turning_poin
     assert r.converged, r.message
     assert "is not the cycle from its x_L" in r.info["restart"]["first"]
     _periodic_by_reference(p, r)
+
+
+def test_march_measures_the_drift_as_the_recheck_does():
+    # mu = 0.948, 1.2 mm from the left head: cycles integrated without sensitivities
+    # measured the drift 6e-13 m off the re-check's, so the march stopped 1.9e-11 m from
+    # the fixed point and the re-check found 1.0e-12 m > tol.
+    p = BDC.replace(q_in=34.41719227861764, m_s=4.600582809878375,
+                    p_r_at=-0.0030776691356136296, c_e=25.07693649735296,
+                    n_r=1.1123214809206647)
+    lam = 1.5166036257987088
+    r = le.operating_point(p, lam, x_l0=-0.02988296428297093, method="march", tol=TOL,
+                           progress=False)
+    assert r.converged, r.message
+    assert r.info["mu_estimate"] == pytest.approx(r.mu, abs=1e-6)
+    n = le.operating_point(p, lam, x_l0=-0.02988296428297093, tol=TOL)
+    assert abs(r.x_l - n.x_l) <= 2 * TOL / (1 - r.mu)
+    _periodic_by_reference(p, r)
+
+
+def test_shooting_operating_point_is_polished_on_the_cycles_drift():
+    # The rootfinder stalled 8.5e-12 m from its targets (its whole-stroke segments' error),
+    # 7e-11 m from the cycle's fixed point (drift 5e-12 m): now polished by Newton steps
+    # on the cycle's drift.
+    p = EQ3.replace(q_in=19.7851288530519, m_s=7.680136054454005,
+                    p_r_at=-0.0018408413237179166, c_e=31.739229686348533,
+                    x_mr=0.02988572411076696, n_r=1.3066122888222964)
+    r = le.operating_point(p, 1.034667138649403, x_l0=-0.007137421173243599,
+                           method="shooting", tol=TOL)
+    assert r.converged and r.info["polish_steps"] >= 1, r.message
+    _periodic_by_reference(p, r)

@@ -28,7 +28,9 @@ re-check to judge; farther off it fails with the rootfinder's status in words.
 """
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import math
 
 import casadi as ca
@@ -93,7 +95,10 @@ def _solve(prob, G, u0, scale, max_iter):
         "abstol": 0.1 * prob.tol / prob.p.x_m, "abstolStep": 1e-16, "max_iter": max_iter,
         "error_on_fail": False})
     try:
-        u = np.array(rf(u0)).ravel()
+        # a failed integration inside the rootfinder makes CasADi print the call's inputs
+        # to stderr; the exception carries what a user needs
+        with contextlib.redirect_stderr(io.StringIO()):
+            u = np.array(rf(u0)).ravel()
     except RuntimeError as exc:
         return None, f"rootfinder failed: {str(exc).splitlines()[-1]}", Cause.SOLVER_FAILURE, 0
     st = rf.stats()
