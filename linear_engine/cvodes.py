@@ -23,10 +23,9 @@ def options(sim_options) -> dict:
           "disable_internal_warnings": True, "show_eval_warnings": False}
     if opts.method == "adams":
         # Adams up to order 8, not CVODES's 12: near a head (a start close to
-        # -x_m, a stiff wall) the high orders' error estimates let x_max stray:
-        # over 2400 random parameter sets the largest error against the closed
-        # form fell from 1.5e-10 m to 3.8e-11 m (99th percentile 5.9e-12 ->
-        # 4.9e-12 m), at the same cost on the presets.
+        # -x_m, a stiff wall) the high orders' error estimates let x_max stray,
+        # and the cap costs nothing on the presets
+        # (docs/numerics.md, "What the integrator's settings give").
         cv["max_order"] = 8
     return cv
 

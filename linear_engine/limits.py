@@ -22,12 +22,11 @@ __all__ = ["HEAD_GAP", "IntegrationError", "check_resolvable", "free_stroke_reac
 
 #: A stroke whose piston comes closer than ``HEAD_GAP * x_m`` to the kickback
 #: head ``x_m`` is reported as reaching the head (an IntegrationError with
-#: ``reaches_head``) instead of being integrated. Measured (n = 1.01 to 1.2,
-#: paper-eq3): down to a gap of 1e-7 x_m simulate meets the closed form to
-#: 1e-16 m in x_max and 1e-8 in dx_max/dlam at ~0.1 s a stroke; at 1e-8 x_m
-#: still 1e-7 but 0.3 s; at 1e-9 x_m 1e-5 and 1.7 s; below ~3e-10 x_m CVODES
-#: fails (CV_TOO_MUCH_WORK after 0.3 s). A turning point 1e-7 x_m (3 nm on
-#: the presets) from the head is a crash for any real engine.
+#: ``reaches_head``) instead of being integrated: closer, a stroke costs ever
+#: more time, its dx_max/dlam loses accuracy, and CVODES finally fails
+#: (docs/numerics.md, "What the turning point's rules buy").
+#: A turning point 1e-7 x_m (3 nm on the presets) from the head is a crash for
+#: any real engine.
 HEAD_GAP = 1e-7
 
 
@@ -132,9 +131,10 @@ def head_error(p: EngineParams, lam: float, detail: str = "") -> IntegrationErro
 
 
 #: With ``c_e`` above this fraction of the critical load at the rest point,
-#: a failure near that point is reported as the stroke settling there: at
-#: 700 N s/m on paper-eq3, lam = 0.2734 (0.99 of critical) the first turn
-#: lies within round-off of the rest point and Newton on its time failed.
+#: a failure near that point is reported as the stroke settling there: just
+#: below critical the first turn lies within round-off of the rest point, and
+#: the turn cannot be found
+#: (docs/numerics.md, "What the turning point's rules buy").
 NEAR_CRITICAL = 0.9
 
 

@@ -58,12 +58,13 @@ class SimOptions:
     ----------
     rtol, atol : float
         CVODES relative and absolute tolerances on the scaled state
-        (position in units of ``x_m``), dimensionless. The defaults put
-        ``x_max`` within 1.1e-13 m of the closed form on the presets
-        (rtol 1e-13: 1.6e-14 m at 19% more time).
+        (position in units of ``x_m``), dimensionless. The error in
+        ``x_max`` is of order ``rtol x_m`` (larger from a start near the left
+        head); a tighter ``rtol`` costs time
+        (docs/numerics.md, "What the integrator's settings give").
     method : {"adams", "bdf"}
-        Linear multistep method. Adams with functional iteration measured
-        3x faster than BDF/Newton on this non-stiff problem.
+        Linear multistep method. Adams with functional iteration is the
+        cheaper on this non-stiff problem (no Jacobian, no linear solves).
     n_grid : int
         Output points per integration chunk: the turning point is bracketed
         on this grid and the trajectory is returned on it.
@@ -71,7 +72,8 @@ class SimOptions:
         CVODES step limit per chunk.
     sensitivities : bool
         Integrate the sensitivity equations (``dx_max_dlam``); without them
-        a stroke measured ~20% faster and ``dx_max_dlam`` is nan.
+        ``dx_max_dlam`` is nan, and CVODES controls the error of ``x`` and
+        ``v`` alone, so ``x_max`` is less accurate.
     """
 
     rtol: float = 1e-12
@@ -178,12 +180,11 @@ def _ode(opts: SimOptions, load: bool, fifth: bool = True):
 
 #: One stroke carries dE_v/dlam as a fifth state scaled by Q_SCALE, so that its
 #: error weight is nil and CVODES chooses the steps by the four others alone
-#: (floating point keeps its relative precision at any scale): a CVODES
-#: quadrature did the same at 1.5x the cost of the grid pass (1.17 against
-#: 0.77 ms with a load), and an unscaled fifth state moved x_max by ~1e-13 m
-#: through its error weight. Stacked strokes (simulate_many) keep the
-#: quadrature: its cost is shared by the copies, a fifth state's is not
-#: (0.27 against 0.20 of the time of their single strokes).
+#: (floating point keeps its relative precision at any scale); a CVODES
+#: quadrature does the same at a higher cost per step, and an unscaled fifth
+#: state would move x_max through its error weight. Stacked strokes
+#: (simulate_many) keep the quadrature, whose cost the copies share
+#: (docs/numerics.md, "What the integrator's settings give").
 Q_SCALE = 1e-30
 
 
@@ -230,20 +231,11 @@ def stroke_integrator(opts: SimOptions, load: bool = False, copies: int = 1):
 #: The first chunk ends at ``_LEAD`` times the expected turning time (a nearby
 #: lam's, or the estimate), so that the turn lies in its last grid steps and
 #: Newton integrates the stiff bounce afresh from the grid point before it.
-#: Past the turn the bounce is the stroke's most expensive stretch: 1.03
-#: instead of 1.15 took 9-18% off a Newton solve on the benchmark cases. Over
-#: 493 strokes of the fuzz sets at lam* the error in x_max against the closed
-#: form (or a stroke at 100x tighter tolerances) was the same on the median
-#: stroke (ratio 1.00), its rms 1.24e-12 x_m against 1.07e-12, its largest
-#: 8.4e-12 x_m against 6.4e-12 (long strokes from near the left head).
-#: Without sensitivities (``_LEAD_PLAIN``) CVODES controls only x and v, and
-#: the shorter chunk was less accurate (rms error over 203 fuzz strokes at
-#: rtol 1e-13 6.2e-13 x_m against 5.2e-13; newton-fd on such strokes failed
-#: two of the 44 collection cases at tol 1e-13 m that it solves with 1.15).
-#: (Ending nearer the turn, 1.03 or 1.08 with dense outputs there and the
-#: turn from their quintic interpolant, one integration a stroke, was less
-#: accurate: largest error over 196 strokes 1.2e-13 and 1.4e-13 m against
-#: 8.5e-14 m.)
+#: Past the turn the bounce is the stroke's most expensive stretch, so the
+#: chunk ends just past the turn. Without sensitivities (``_LEAD_PLAIN``)
+#: CVODES controls only x and v, and the shorter chunk is less accurate:
+#: newton-fd on such strokes fails collection cases at tol 1e-13 m that it
+#: solves with the longer one (docs/numerics.md, "What the turning point's rules buy").
 _LEAD, _LEAD_PLAIN = 1.03, 1.15
 
 
@@ -360,9 +352,9 @@ def t_estimates(p, lam) -> np.ndarray:
     w = np.zeros(x.shape)
     np.cumsum(0.5 * (f[:, 1:] + f[:, :-1]) * dx, axis=1, out=w[:, 1:])
     c = p.c_e + p.c_f
-    # Within a few % of the stroke time; the load's term took the loaded fuzz
-    # sets' median from 0.990 to 1.000 of it, paper-eq3 with c_e = 40 from 0.941
-    # to 1.002 (without it the first chunk of a loaded stroke ended short of the turn).
+    # The load's term, to first order: without it the estimate of a loaded
+    # stroke falls short of its turning time, and its first chunk ends before the turn
+    # (docs/numerics.md, "What the turning point's rules buy").
     if np.any(c > 0):
         v0 = np.sqrt(2 * np.maximum(w, 0.0) / p.m_s)
         d = np.zeros(x.shape)
@@ -544,17 +536,17 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
 
     ``rest`` is :func:`rest_point`: when overdamped there, a chunk that
     ends near the rest point in the creeping regime ends the stroke (it
-    would never turn; CVODES ran out of steps after 37 s on c_e = 1e4 N s/m).
+    would never turn: CVODES would integrate it until it ran out of steps).
     """
     p, lam, opts = st.p, st.lam, st.opts
     N = opts.n_grid
     # The first chunk ends at the guess (a nearby lam's turning time) or at the
     # estimate: near the turn, which then lies inside its last grid steps or
     # just beyond its end (see turn_after). A guess far below the stroke time
-    # would start with many short chunks, whose restarts lost accuracy in a
-    # fast start near the left head (x_max 5e-10 m off with t_guess = 1e-7 s
-    # for a 6 ms stroke): below a quarter of the estimate it is replaced by the
-    # estimate (only computed then).
+    # would start with many short chunks, whose restarts lose accuracy in a
+    # fast start near the left head: below a quarter of the estimate it is
+    # replaced by the estimate, only computed then
+    # (docs/numerics.md, "What the turning point's rules buy").
     lead = horizon_lead(opts.sensitivities)
     if t_guess and t_guess > 0:
         estimate, T0 = None, lead * t_guess
@@ -564,8 +556,9 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     if not math.isfinite(T0) or T0 <= 0:
         # A free flight, or for a stroke too short for the estimate's grid
         # (F(x0) barely > 0) the half period pi sqrt(m_s / k) of the small
-        # oscillation about the rest point: the free flight alone put the
-        # horizon at ~1e6 such periods and CVODES ran out of steps.
+        # oscillation about the rest point: the free flight alone, which grows
+        # without bound as F(x0) -> 0, can put the horizon at many such periods,
+        # where CVODES runs out of steps.
         T0 = min(math.sqrt(2 * p.m_s * (p.x_m - p.x0) / f0),
                  math.pi * math.sqrt(p.m_s / stiffness(p, lam, p.x0)))
     # Overdamped or nearly so at the rest point: no extrapolation past a chunk
@@ -573,7 +566,8 @@ def _stroke(st: "_Stroke", t_guess: float | None, f0: float, x_head: float, rest
     extrapolate = rest is None or rest[2] < NEAR_CRITICAL * rest[3]
     for _attempt in range(8):
         t, w, beyond = yield from _chunks(st, T0, x_head, rest, extrapolate)
-        # (a guess below a quarter of the stroke took at least three chunks)
+        # (a guess below a quarter of the stroke needs at least three chunks:
+        # each is at most twice as long as the one before)
         if estimate is None and w.shape[1] > 2 * len(st.frac) + 1 and \
                 T0 < 0.25 * (estimate := _t_estimate(p, lam)):
             T0 = estimate                   # a guess far too short: start again
@@ -710,9 +704,9 @@ def _taylor_close(p, t, x, a, delta) -> bool:
 
     Its error in x is about n (a delta^2)^2 / g, g the distance to the nearer
     head (over which the force changes), so require a delta^2 << g as well as a
-    short time: near a stiff wall a stop on a slowly shrinking delta alone put
-    x_max 3e-10 m off (n = 1.05, lam = 0.315 on paper-eq3, 20% of the gap to
-    the head).
+    short time: near a stiff wall a stop on a slowly shrinking delta alone puts
+    x_max off by a sizeable part of the gap to the head
+    (docs/numerics.md, "What the turning point's rules buy").
     """
     gap = min(kick_head(p) - x, p.x_m + x)
     return abs(delta) <= 1e-6 * (t + delta) and abs(a) * delta ** 2 <= 1e-6 * gap
@@ -728,8 +722,9 @@ def _balance(st: "_Stroke", x_max, x, v, sv, wd, delta) -> tuple[float, float]:
         dx_max/dlam = (2 lam W_kick(x0..x_max; lam = 1) + dE_v/dlam) / F(x_max)
     with ``dE_v/dlam = int 2 (c_e + c_f) v Sv dt`` from the quadrature. ``Sx(t_turn)``
     is the same number in exact arithmetic, but near the head Sx falls from
-    O(x_m) to ~1e-8 x_m at the turn and lost up to 6e-4 of its value (n = 1.05;
-    x0 near -x_m); this quotient kept 1e-8.
+    O(x_m) during the stroke to a tiny value at the turn and loses relative
+    accuracy; this quotient keeps it
+    (docs/numerics.md, "Where dx_max/dlam comes from").
     """
     p, lam = st.p, st.lam
     # The viscous friction c_f v and the load c_e v share the dissipated work

@@ -286,8 +286,8 @@ def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
         ``{method: {option: value}}``.
     sim_options : dict, optional
         ``{method: SimOptions}`` for its strokes (default ``SimOptions()``, for
-        newton-fd too: strokes without sensitivities measured ~10x less
-        accurate in ``x_max``, which alone failed tol = 1e-13 m).
+        newton-fd too: strokes without sensitivities are less accurate in
+        ``x_max``, docs/numerics.md, "What the integrator's settings give").
 
     Raises
     ------

@@ -49,7 +49,7 @@ class XmaxEvaluator:
                 r = simulate(self.p, lam, options=self.options, t_guess=self.t_guess)
             except IntegrationError as exc:
                 # Cached too: solve's re-check and diagnosis ask again for the
-                # same lam, and a failing stroke can take CVODES 0.3 s.
+                # same lam, and a failing stroke can run CVODES to its step limit.
                 r = exc
             else:
                 self.n_sim += int(r.n_integrations > 0)    # the flat branch integrates nothing

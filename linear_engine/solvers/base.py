@@ -71,8 +71,8 @@ class RootProblem:
 
         For a decisive level whose own error estimate reached tol: that is the
         integrator's limit at that level, not the method's (``TRUSTED_BELOW``
-        is conservative; an x_m of tens of cm with a start near the left head
-        put the error at rtol 1e-13 at tol 1e-12 m).
+        is conservative, but a long stroke from near the left head can reach
+        it: docs/numerics.md, "Tolerance schedule").
         """
         if self.escalated or self.decisive is self.levels[-1]:
             return False
@@ -82,7 +82,7 @@ class RootProblem:
     def stroke(self, lam: float, ev: XmaxEvaluator | None = None) -> SimResult:
         """``ev(lam)`` (default ``self.ev``); a level's first stroke starts its
         horizon search from another level's last turning time (a stroke
-        without one searched for it at ~4x the cost)."""
+        without one starts from an estimate, at a higher cost)."""
         ev = ev or self.ev
         if ev.t_guess is None:
             ev.t_guess = next((e.t_guess for e in self.levels if e.t_guess is not None), None)
@@ -149,8 +149,9 @@ class Outcome:
 
 #: A level's ``x_max`` is trusted to decide ``|x_max - x_s| <= tol`` (or the
 #: side of the root for a residual that large) when ``tol >= TRUSTED_BELOW
-#: rtol x_m``: simulate's error in x_max is ~rtol x_m on the presets but was
-#: measured up to 100 rtol x_m with the start near the left head.
+#: rtol x_m``: simulate's error in x_max is of order rtol x_m on the presets,
+#: larger with the start near the left head
+#: (docs/numerics.md, "Tolerance schedule").
 TRUSTED_BELOW = 1e3
 #: The loose level: the user's tolerances times this (rtol at most LOOSE_RTOL).
 LOOSE_FACTOR, LOOSE_RTOL = 1e3, 1e-9

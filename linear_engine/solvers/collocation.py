@@ -41,9 +41,10 @@ default (finer where the first guess is fast: a start or a turn near a
 head). Measured errors against mesh size: ``benchmarks/discretization.py``
 and ``benchmarks/README.md``.
 
-Symmetry accident (docs/numerics.md, measured here). With ``x0 = -x_s``
-and ``f_f = c_e = 0`` (both presets, paper-eq3 *and* paper-bdc: ``p_l_at``
-does not matter) the net force at ``lam*`` is odd in ``x``, ``lam*^2`` is
+Symmetry accident (docs/numerics.md, "The collocation symmetry accident").
+With ``x0 = -x_s`` and ``f_f = c_e = 0`` (both presets, paper-eq3 *and*
+paper-bdc: ``p_l_at`` does not matter) the net force at ``lam*`` is odd in
+``x``, ``lam*^2`` is
 the ratio of the ``(x_m + x)^-n`` and ``(x_m - x)^-n`` coefficients, and the
 stroke is point-symmetric in time; any time-symmetric scheme (Gauss-Legendre)
 reproduces it exactly on every uniform (time-symmetric) mesh. Radau IIA is

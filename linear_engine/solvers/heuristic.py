@@ -63,8 +63,9 @@ class Options:
         doubling before the first crossing; a larger one only overshoots
         further on the first step (the bounds clip it).
     max_iter : int
-        Most steps (each one stroke). Default 200, far more than the ~10-15
-        the presets need, so that reaching it means something is wrong.
+        Most steps (each one stroke). Default 200, far more than the presets
+        need (docs/numerics.md, "The heuristic's order"), so that reaching it
+        means something is wrong.
     """
 
     s0: float = 0.5

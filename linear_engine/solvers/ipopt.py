@@ -18,8 +18,9 @@ re-check's ``|x_max - x_s| <= tol``. The least-squares form
 ``min ((x_max - x_s)/x_s)^2`` leans on the L-BFGS Hessian instead (secant-
 like at best), its stopping test is on the gradient ``2 r r'`` (so on ``|r|``
 only through ``r'``), and a zero slope counts as success there; it also
-took more strokes (measured: ``benchmarks/README.md``), and on the flat
-branch it returned ``Solve_Succeeded`` at a useless stationary point where
+takes more strokes from most starts
+(docs/numerics.md, "Steps and safeguards"), and on the flat branch it
+returned ``Solve_Succeeded`` at a useless stationary point where
 feasibility fails honestly. Hence feasibility.
 
 The upper bound is ``min(lam_max, lam_f)`` (:func:`_upper_bound`): no root

@@ -77,7 +77,8 @@ def run(prob: RootProblem, opts: Options) -> Outcome:
         if new is None or not lo < new < hi:
             # The second Newton step out through lam_min (lam_max) evaluates
             # that bound: if the root lies beyond it the bracket collapses
-            # there at once, where bisecting toward it took all max_iter = 50.
+            # there at once, where bisecting toward it would spend every
+            # iteration (bisection never reaches the bound itself).
             # (The first may be an overshoot: from lam0 = 1 with x0 = 0 it is.)
             bound = p.lam_min if r < 0 else p.lam_max
             exits[bound] = exits.get(bound, 0) + (s is not None and s.moves)
@@ -119,8 +120,8 @@ def step_in_mu(lam: float, r: float, dr_dlam: float) -> float | None:
     """The Newton step taken in ``mu = lam^2``, returned as ``lam``.
 
     The kickback force is linear in ``lam^2``, so ``x_max`` is nearer linear
-    in ``mu`` than in ``lam``: from ``lam0 = 1`` on paper-bdc the step in
-    ``lam`` only halved the error, the step in ``mu`` saved a stroke.
+    in ``mu`` than in ``lam``, and the step in ``mu`` lands nearer the root
+    (docs/numerics.md, "Steps and safeguards").
     ``dr/dmu = dr/dlam / (2 lam)``. None when there is no usable step.
     """
     if not dr_dlam < 0:

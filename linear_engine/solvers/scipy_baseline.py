@@ -60,8 +60,8 @@ def _integrate(p: EngineParams, lam: float, rtol: float, atol: float | None
     if f0 <= 0.0:
         return p.x0, 0.0, 0                   # flat branch: the piston never moves right
     # The same limit as simulate (its HEAD_GAP): a stroke that comes that
-    # close to the head is reported, not integrated (DOP853 took 2.7 s to
-    # fail with "step size less than spacing" at n = 1.01, lam = 0.25).
+    # close to the head is reported, not integrated (DOP853 would spend
+    # seconds on it before it failed: docs/numerics.md, "The SciPy baseline").
     free_passes = free_stroke_reaches_head(p, lam)
     if free_passes and p.c_e == 0:
         raise head_error(p, lam)
@@ -84,8 +84,8 @@ def _integrate_moving(p: EngineParams, lam: float, rtol: float, atol: float | No
     m_s = p.m_s
 
     # The right-hand side as a user would write it: scalar math on constants
-    # computed once (reference.force validates its input on every call,
-    # which measured ~30% of a stroke's time).
+    # computed once (reference.force validates its input on every call, a
+    # large share of a stroke's time: docs/numerics.md, "The SciPy baseline").
     A, n, xm, xr, nr = p.area, p.n, p.x_m, kick_head(p), kick_index(p)
     c_left = A * p.p_l * (xm + p.p_l_at) ** n
     c_kick = lam ** 2 * A * p.p_r * (xr - p.p_r_at) ** nr
@@ -137,8 +137,8 @@ def x_max_scipy(p: EngineParams, lam: float, rtol: float = DEFAULT_RTOL,
     atol : float, optional
         Absolute tolerance on ``x``, m; default ``1e-14 x_m``. The velocity
         gets ``atol`` times ``v_scale / x_m``, with ``v_scale`` the gap to the
-        right head over a free-flight time. With the defaults ``x_max`` agrees
-        with the closed form to about 1e-13 m on the presets.
+        right head over a free-flight time. For the defaults' accuracy see
+        docs/numerics.md, "The SciPy baseline".
 
     Returns
     -------

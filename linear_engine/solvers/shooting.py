@@ -18,8 +18,9 @@ with that Jacobian, safeguarded so that ``lam`` never leaves
 ``[lam_min, lam_max]``: each step is projected onto the bounds (and ``T``
 kept within a factor 4 of its last value), then halved until ``|R|``
 decreases (a failed integration counts as no decrease). Unsafeguarded,
-a step from a stroke far from the root (e.g. ``lam0 = 2.83`` on
-paper-eq3) went to ``lam = 0.005`` or below 0, where CVODES ran out of steps.
+a step from a stroke far from the root can leave the bounds, even go below
+``lam = 0``, where CVODES runs out of steps
+(docs/numerics.md, "Steps and safeguards").
 ``backend="casadi"`` hands the same residual and Jacobian to CasADi's
 ``rootfinder`` (plugin ``newton``, or ``kinsol`` with its line search)
 instead, which has no bounds. ``Outcome.n_sim_extra`` counts the CVODES
@@ -165,7 +166,8 @@ def _newton(prob: RootProblem, sh: _Shooter, u: np.ndarray, abstol: float,
     ``T`` restarts from its turning time: far from the root (a stroke that
     nearly reaches the head, where ``x_max`` hardly moves with ``lam``) the
     Newton step in ``(lam, T)`` mixes a huge ``lam`` step with a ``T`` that
-    belongs to neither stroke, and halving both took hundreds of integrations.
+    belongs to neither stroke, and halving both steps keeps a ``T`` that fits
+    neither.
     """
     p = prob.p
     lo, hi = p.lam_min, p.lam_max
