@@ -15,7 +15,7 @@ from .comparison import Comparison, compare
 from .cycle import CycleFailure, CycleIterate, CycleResult, CycleRun, simulate_cycle
 from .cycle_batch import simulate_cycle_many, solve_cycle_many
 from .cycle_solvers import CYCLE_METHODS, OPERATING_METHODS, operating_point, solve_cycle
-from .limits import IntegrationError
+from .limits import IntegrationError, SimulationError
 from .optimal_control import OptimalLoadResult, load_gain_curve, optimal_load
 from .optimization import OptimizationResult, optimize
 from .params import DEFAULT_PRESET, PRESETS, EngineParams, ParameterError
@@ -28,7 +28,8 @@ from .sweeps import to_array as sweep_to_array
 from .xmax import XmaxEvaluator, xmax_function
 
 __all__ = ["EngineParams", "ParameterError", "PRESETS", "DEFAULT_PRESET",
-           "simulate", "SimOptions", "SimResult", "IntegrationError", "simulate_many",
+           "simulate", "SimOptions", "SimResult", "SimulationError", "IntegrationError",
+           "simulate_many",
            "solve", "METHODS", "options_of", "SolveResult", "Cause", "Iterate", "solve_many",
            "compare", "Comparison", "xmax_function", "XmaxEvaluator", "reference", "collection",
            "sweep", "SweepTable", "parse_grid", "read_sweep", "sweep_to_array",

@@ -30,7 +30,7 @@ import casadi as ca
 import numpy as np
 
 from . import cvodes, model
-from .limits import HEAD_GAP
+from .limits import HEAD_GAP, SimulationError
 from .params import EngineParams, ParameterError, check_positive, kick_head
 from .results import Cause, jsonable
 from .stroke import (SimOptions, hermite_root, horizon_lead, next_chunk,  # the stroke's rules
@@ -50,7 +50,7 @@ FREE_KEYS = ("c_e", "q_in", "p_l", "m_s", "b_l", "f_f", "c_f")
 DIRECTIONS = ("lam", "free", "x_l")
 
 
-class CycleFailure(RuntimeError):
+class CycleFailure(SimulationError):
     """A cycle that cannot be completed, with its cause.
 
     Attributes

@@ -16,7 +16,7 @@ from scipy.optimize import brentq
 from . import reference
 from .params import EngineParams, ParameterError, kick_head, kick_index
 
-__all__ = ["HEAD_GAP", "IntegrationError", "check_resolvable", "free_stroke_reaches_head",
+__all__ = ["HEAD_GAP", "SimulationError", "IntegrationError", "check_resolvable", "free_stroke_reaches_head",
            "free_work", "head_error", "rest_point", "creep_error", "stiffness"]
 
 
@@ -30,7 +30,13 @@ __all__ = ["HEAD_GAP", "IntegrationError", "check_resolvable", "free_stroke_reac
 HEAD_GAP = 1e-7
 
 
-class IntegrationError(RuntimeError):
+class SimulationError(RuntimeError):
+    """What the simulator cannot resolve: the base of :class:`IntegrationError` (a
+    stroke) and :class:`~linear_engine.cycle.CycleFailure` (a cycle). ``str()`` of one
+    is its whole message, one line."""
+
+
+class IntegrationError(SimulationError):
     """CVODES failed on a stroke, or the stroke runs into the kickback head.
 
     Attributes

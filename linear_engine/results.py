@@ -50,6 +50,12 @@ class Cause(str, enum.Enum):
     UNSTABLE = "unstable"
     #: The cycle: the iteration (Newton, march) moved away instead of settling.
     DIVERGED = "diverged"
+    #: A study: the method converged, but the independent reference says the answer is wrong.
+    WRONG_ANSWER = "wrong_answer"
+    #: A sweep's point whose parameter set is invalid (a ParameterError: no solve ran).
+    INVALID_PARAMETERS = "invalid_parameters"
+    #: A sweep's point whose solve raised anything else (its message names the exception).
+    EXCEPTION = "exception"
 
 
 @dataclasses.dataclass(frozen=True)

@@ -38,7 +38,7 @@ from .solvers import DEFAULT_TOL, METHODS, solve
 from .stroke import simulate
 
 __all__ = ["Record", "StudyResult", "run_study", "STUDY_METHODS", "performance_profile",
-           "data_profile", "cause_of", "reference_residual"]
+           "data_profile", "reference_residual"]
 
 #: Every iterating method (``analytic`` is one closed-form evaluation, not a solver to profile).
 STUDY_METHODS = tuple(m for m in METHODS if m != "analytic")
@@ -46,39 +46,7 @@ STUDY_METHODS = tuple(m for m in METHODS if m != "analytic")
 NOT_STROKE_BASED = ("collocation",)
 #: A converged run whose reference residual exceeds this many tol is a wrong answer.
 WRONG_FACTOR = 10.0
-WRONG_ANSWER = "wrong_answer"
-
-#: Message fragments of ``solve`` -> cause (until ``SolveResult.cause`` exists).
-_CAUSE_WORDS = (
-    ("root outside bounds", Cause.ROOT_OUTSIDE_BOUNDS),
-    ("flat branch", Cause.FLAT_BRANCH),
-    ("kickback head", Cause.INTO_HEAD),
-    ("into the head", Cause.INTO_HEAD),
-    ("creeps", Cause.OVERDAMPED),
-    ("overdamp", Cause.OVERDAMPED),
-    ("tolerances tighten", Cause.TOL_NOT_RESOLVABLE),
-    ("could not be confirmed", Cause.TOL_NOT_RESOLVABLE),
-    ("cannot resolve", Cause.TOL_NOT_RESOLVABLE),
-    ("discretization error", Cause.DISCRETIZATION),
-    ("max_iter = ", Cause.MAX_ITERATIONS),
-    ("integration failed", Cause.INTEGRATOR_FAILURE),
-    ("CV_", Cause.INTEGRATOR_FAILURE),
-)
-
-
-def cause_of(result) -> str:
-    """The cause of a ``SolveResult`` as a string: ``result.cause`` where it has
-    one, else read from its message."""
-    cause = getattr(result, "cause", None)
-    if cause is not None:
-        return cause.value if isinstance(cause, Cause) else str(cause)
-    if result.converged:
-        return Cause.CONVERGED.value
-    for words, c in _CAUSE_WORDS:
-        if words in result.message:
-            return c.value
-    return Cause.SOLVER_FAILURE.value
-
+WRONG_ANSWER = Cause.WRONG_ANSWER
 
 def reference_residual(case: Case, lam: float, slope: float | None = None) -> float:
     """``x_max(lam) - x_s`` by the reference, m (nan outside the bounds).
@@ -112,8 +80,8 @@ class Record:
         ``solve``'s verdict (re-checked by simulating).
     solved : bool
         ``converged`` and confirmed by the reference (see the module docstring).
-    cause : str
-        ``"converged"``, a ``results.Cause`` value, or ``"wrong_answer"``.
+    cause : Cause
+        ``solve``'s, or ``Cause.WRONG_ANSWER`` where the reference contradicts it.
     lam, lam_error : float
         The answer and ``|lam - lam*|``, dimensionless.
     ref_residual : float
@@ -132,7 +100,7 @@ class Record:
     tol: float
     converged: bool
     solved: bool
-    cause: str
+    cause: Cause
     lam: float
     lam_error: float
     ref_residual: float
@@ -321,7 +289,7 @@ def run_study(cases: Iterable[Case], methods: Sequence[str] = STUDY_METHODS,
                     slopes[case.name] = simulate(p, case.lam_star).dx_max_dlam
                 res = reference_residual(case, r.lam, slopes.get(case.name))
                 confirmed = math.isfinite(res) and abs(res) <= WRONG_FACTOR * tol
-                cause = cause_of(r)
+                cause = r.cause
                 if r.converged and not confirmed:
                     cause = WRONG_ANSWER
                 rec = Record(case.name, m, start, tol, r.converged, r.converged and confirmed,

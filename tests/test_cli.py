@@ -116,6 +116,24 @@ def test_integration_error_exit_1(capsys, monkeypatch):
     assert_one_error_line(err, "lam = 1.2", "CV_TOO_MUCH_WORK")
 
 
+def test_every_simulation_error_is_one_line_and_exit_1(capsys, monkeypatch):
+    """A cycle's CycleFailure (a multi-line reason included) as a stroke's
+    IntegrationError: both are SimulationErrors, one line on stderr, exit 1."""
+    import linear_engine as le
+    from linear_engine import cycle_solvers
+    from linear_engine.results import Cause
+    assert issubclass(le.IntegrationError, le.SimulationError)
+    assert issubclass(le.CycleFailure, le.SimulationError)
+
+    def failing(*a, **kw):
+        raise le.CycleFailure(Cause.STICKS, "the piston sticks\nat x_R = 0.01 m")
+    monkeypatch.setattr(cycle_solvers, "operating_point", failing)
+    code, out, err = run(capsys, "cycle", "--operating-point", "--lam", "1.0",
+                         "--set", "c_e=20")
+    assert code == 1 and out == ""
+    assert_one_error_line(err, "the piston sticks at x_R = 0.01 m")
+
+
 def test_help_exit_0(capsys):
     code, out, _ = run(capsys, "simulate", "--help")
     assert code == 0

@@ -32,22 +32,9 @@ def test_data_profile_by_hand():
     assert frac["a"].tolist() == [0.0, 1 / 3, 2 / 3, 2 / 3]
 
 
-@pytest.mark.parametrize("message, cause", [
-    ("not converged: root outside bounds: even lam_min = 0.25 gives ...", "root_outside_bounds"),
-    ("not converged: flat branch: the piston does not move right", "flat_branch"),
-    ("not converged: max_iter = 3 reached with |x_max - x_s| = 1e-3 m; the root lies inside",
-     "max_iterations"),
-    ("not converged: at lam = 1.0 simulate's x_max moves by 2e-13 m when its tolerances tighten "
-     "10x", "tolerance_not_resolvable"),
-    ("not converged: discretization error ~ 2e-8 m exceeds tol; ... (max_iter)", "discretization_error"),
-    ("not converged: IPOPT returned Search_Direction_Becomes_Too_Small", "solver_failure"),
-])
-def test_cause_from_message(message, cause):
-    r = le.solve(CASES["eq3"].params, "newton", max_iter=1)
-    r = dataclasses.replace(r, converged=False, message=message)
-    if hasattr(r, "cause"):         # SolveResult.cause, once it exists, is used as it is
-        r = dataclasses.replace(r, cause=None)
-    assert study.cause_of(r) == cause
+def test_a_records_cause_is_the_solves():
+    res = study.run_study([CASES["eq3"]], methods=("newton",))
+    assert all(type(r.cause) is le.Cause and r.cause == le.Cause.CONVERGED for r in res.records)
 
 
 def test_reference_residual_is_the_closed_form():

@@ -63,7 +63,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     Without arguments: a usage error (exit 2, nothing was asked for) whose one
     line gives the usage and every command with its one-line help.
     """
-    from ..stroke import IntegrationError
+    from ..limits import SimulationError
 
     argv = sys.argv[1:] if argv is None else list(argv)
     parser = build_parser()
@@ -83,8 +83,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     except ParameterError as exc:
         print_error(with_origin(exc, args))
         return EXIT_BAD_INPUT
-    except IntegrationError as exc:
-        print_error(str(exc))
+    except SimulationError as exc:     # a stroke's IntegrationError, a cycle's CycleFailure
+        print_error(" ".join(str(exc).split()))
         return EXIT_FAILED
     except OSError as exc:             # e.g. a disk that fills up while writing
         print_error(f"{exc.filename or 'output'}: {exc.strerror or exc}")

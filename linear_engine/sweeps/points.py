@@ -47,9 +47,9 @@ __all__ = ["Job", "solve_point", "solve_chunk", "warm_start", "batched", "INVALI
            "EXCEPTION"]
 
 #: ``cause`` of a point whose parameter set is invalid (a ParameterError: no solve ran).
-INVALID_POINT = "invalid_parameters"
+INVALID_POINT = Cause.INVALID_PARAMETERS
 #: ``cause`` of a point whose solve raised anything else (its message names the exception).
-EXCEPTION = "exception"
+EXCEPTION = Cause.EXCEPTION
 
 
 @dataclasses.dataclass(frozen=True)
@@ -91,7 +91,7 @@ def warm_start(index: int, grid: Grid, known: Mapping[int, tuple], start: tuple)
     return _warm(index, grid, known, start)[0]
 
 
-def _row(job: Job, index: int, res: dict, cause: str, message: str, time_s: float) -> dict:
+def _row(job: Job, index: int, res: dict, cause: Cause, message: str, time_s: float) -> dict:
     row: dict[str, Any] = {"index": index, **job.grid.point(index)}
     row.update(res)
     row["time_s"] = time_s
@@ -101,12 +101,12 @@ def _row(job: Job, index: int, res: dict, cause: str, message: str, time_s: floa
     return row
 
 
-def _failure(exc: Exception) -> tuple[str, str]:
+def _failure(exc: Exception) -> tuple[Cause, str]:
     """``(cause, message)`` of a point whose solve raised ``exc``."""
     if isinstance(exc, ParameterError):
         cause = INVALID_POINT
     elif isinstance(exc, IntegrationError):
-        cause = Cause.INTEGRATOR_FAILURE.value
+        cause = Cause.INTEGRATOR_FAILURE
     else:
         cause = EXCEPTION
     return cause, f"{type(exc).__name__}: {exc}"

@@ -18,6 +18,7 @@ import math
 from typing import Any, Mapping
 
 from ..params import EngineParams, ParameterError, check_int, check_positive
+from ..results import Cause
 
 __all__ = ["DEFAULT_START", "PROBLEMS", "STROKE_COLUMNS", "cycle_columns", "StrokeSweep", "CycleSweep",
            "problem_of", "problem_of_header"]
@@ -46,12 +47,8 @@ def cycle_columns(free: str) -> tuple[str, ...]:
     return tuple(free if c == "{free}" else c for c in _CYCLE_TEMPLATE)
 
 
-def _cause(result) -> str:
-    c = getattr(result, "cause", None)
-    if c is None:               # a SolveResult without a cause field
-        from ..results import Cause
-        return Cause.CONVERGED.value if result.converged else ""
-    return str(getattr(c, "value", c))
+def _cause(result) -> Cause:
+    return Cause(result.cause)
 
 
 @dataclasses.dataclass(frozen=True)
