@@ -49,7 +49,9 @@ Classification, per run (tol 1e-12 m, "10 tol" = 1e-11 m):
   another method's answer is right; else :func:`cycle_reference.design`, nested
   bracketing of the two monotone conditions). Operating point: the reference
   (:func:`cycle_reference.operating_point`: its own march from ``x_l0``, then Newton
-  on its return map) finds a *stable* fixed point, its ``mu`` by central differences;
+  on its return map) finds a *stable* fixed point, its ``mu`` by central differences,
+  farther than ``NEAR_HEAD x_m`` from the left head (nearer, the library's rule makes
+  it a head strike: ``within_near_head``, counted with the sets without an orbit);
   for ``march`` only one its own march reached (march cannot reach an unstable orbit,
   nor one across a failing transient);
 - **no orbit**: not converged where the reference finds none, split by whether the
@@ -87,6 +89,7 @@ of the two parts only; the JSON counts add up
 from __future__ import annotations
 
 import collections
+import dataclasses
 import json
 import math
 import os
@@ -102,6 +105,7 @@ import pytest
 import linear_engine as le
 from linear_engine import ParameterError
 from linear_engine.cycle_solvers import design_problem
+from linear_engine.cycle_solvers.base import NEAR_HEAD
 
 import cycle_reference as ref
 from presets import BDC, EQ3
@@ -397,6 +401,9 @@ def run_operating_point(i, name, p, lam, x_l0, methods, tally: Tally):
     if any(v[0] == "failed" for v in verdict.values()):
         t = time.perf_counter()
         o = ref.operating_point(p, lam, x_l0)
+        if o.kind == "stable" and o.x_l + p.x_m < NEAR_HEAD * p.x_m:
+            # the library's rule: an operating point this close to the head is a strike
+            o = dataclasses.replace(o, kind="within_near_head")
         tally.seconds["reference"] += time.perf_counter() - t
         tally.ref_kinds[o.kind] += 1
         if o.kind == "stable":
