@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -84,9 +85,12 @@ def data_rows(path) -> int:
 def kill_after(argv, path, rows, sig):
     """Start ``linear-engine ARGV`` in its own session; send ``sig`` to its process group once
     ``rows`` rows are in ``path``. Returns ``(exit code, stdout, stderr, rows written)``."""
+    # a shell without job control starts background jobs with SIGINT ignored, and a child
+    # inherits that: the command under test gets Ctrl-C's default, as from a terminal
     proc = subprocess.Popen([sys.executable, "-m", "linear_engine", *map(str, argv)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True, env=env())
+                            start_new_session=True, env=env(),
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     t0 = time.monotonic()
     while data_rows(path) < rows and proc.poll() is None and time.monotonic() - t0 < 60:
         time.sleep(0.005)

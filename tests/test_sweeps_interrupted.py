@@ -58,13 +58,7 @@ def test_sigkill_then_resume(tmp_path, kill_reference):
 def test_parallel_interrupt_then_resume(tmp_path, kill_reference, sig):
     f = tmp_path / "k.csv"
     argv = [*KILL_ARGS, "--out", f, "--workers", "2"]
-    for _attempt in range(3):
-        # two workers' last chunks can land within one poll of each other: a sweep that
-        # finished before the signal was sent is no interruption, and is run again
-        code, out, err, n = kill_after(argv, f, 8, sig)
-        if not (code == 0 and n == 40):
-            break
-        f.unlink()
+    code, out, err, n = kill_after(argv, f, 8, sig)
     assert 8 <= n < 40, (code, n, err)
     if sig == signal.SIGINT:                   # Ctrl-C: a clean stop, one line, exit 130
         assert code == 130 and out == ""
